@@ -16,12 +16,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
+from synform.agents.control.mpc import MpcController, MpcParams
+from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
+from synform.agents.tracking_error import tracking_error
+from synform.sim_world.unicycle import rollout
 
-from agents.control.io_linearization import IoLinearizationParams, io_linearization_command
-from agents.control.mpc import MpcController, MpcParams
-from agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
-from agents.tracking_error import tracking_error
-from sim_world.unicycle import rollout
 from synform.messages import Received, StateMsg
 
 

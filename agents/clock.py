@@ -1,4 +1,4 @@
-"""Skewed software clock of one robot (DESIGN §3).
+"""Skewed software clock of one robot (docs/architecture.md, "Clocks").
 
 A robot carries two readings of one imperfect oscillator:
 

@@ -11,28 +11,6 @@ from collections.abc import Callable
 from typing import Any
 
 
-def desired_pose(
-    x_j: float, y_j: float, th_j: float, rho_d: float, phi_d: float
-) -> tuple[float, float, float]:
-    """Eq. 5: where the follower should be, given its leader's pose."""
-    return (
-        x_j - rho_d * math.cos(phi_d + th_j),
-        y_j - rho_d * math.sin(phi_d + th_j),
-        th_j,
-    )
-
-
-def formation_error_m(
-    follower_xy: tuple[float, float],
-    leader_pose: tuple[float, float, float],
-    rho_d: float,
-    phi_d: float,
-) -> float:
-    """Distance from the follower's position to its eq. 5 slot (DESIGN §5 metric)."""
-    xd, yd, _ = desired_pose(*leader_pose, rho_d, phi_d)
-    return math.hypot(follower_xy[0] - xd, follower_xy[1] - yd)
-
-
 def tracking_error(
     follower: tuple[float, float, float],
     leader: tuple[float, float, float],

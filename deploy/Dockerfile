@@ -29,7 +29,7 @@ RUN pip install --no-cache-dir . && rm -rf build ./*.egg-info
 ENV SYNFORM_CACHE_DIR=/opt/synform/solvers
 RUN mkdir -p "$SYNFORM_CACHE_DIR" /runs && chown synform "$SYNFORM_CACHE_DIR" /runs
 USER synform
-RUN for s in $(python -c "from synform.config import bundled_scenarios as b; print(*sorted(b()))"); \
+RUN for s in $(python -c "from synform.scenario.loading import bundled_scenarios as b; print(*sorted(b()))"); \
     do synform build-solver "$s" || exit 1; done
 
 # The emulator is the Zenoh router: every other process connects to it on 7447/tcp.

@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from synform.config import (
+from synform.scenario.network import (
     ConstantDelayCfg,
     DelayCfg,
     EmpiricalDelayCfg,

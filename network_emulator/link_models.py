@@ -29,12 +29,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from synform.network_emulator.delay_models import DelayDist, delay_model
+from synform.network_emulator.link_stats import LinkStats
+from synform.network_emulator.loss_models import LossModel, loss_model
+from synform.network_emulator.rate_limit import TokenBucket
 
-from network_emulator.delay_models import DelayDist, delay_model
-from network_emulator.link_stats import LinkStats
-from network_emulator.loss_models import LossModel, loss_model
-from network_emulator.rate_limit import TokenBucket
-from synform.config import LinkSetup, RateCfg
+from synform.scenario.network import LinkSetup, RateCfg
 
 # Generator streams of a link; 0 is the delay stream (the only one before faults existed).
 STREAM_DELAY, STREAM_LOSS, STREAM_DUPLICATE, STREAM_CORRUPT, STREAM_VIOLATION = range(5)

@@ -11,7 +11,7 @@ from typing import Protocol
 
 import numpy as np
 
-from synform.config import BernoulliLossCfg, GilbertElliottLossCfg, LossCfg
+from synform.scenario.network import BernoulliLossCfg, GilbertElliottLossCfg, LossCfg
 
 
 class LossModel(Protocol):

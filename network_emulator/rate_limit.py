@@ -11,7 +11,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from synform.config import RateCfg
+from synform.scenario.network import RateCfg
 
 TIME_EPS_S = 1e-9  # times closer than the sim's event resolution (1 ns) count as equal
 

@@ -7,7 +7,7 @@ time is an argument). It is fed every accepted command with the true time it arr
 the passing of true time, and produces the same ``TickRecord`` rows, ``WorldSamples`` and
 counters as the sim shell, so one metrics definition serves both.
 
-Phase error (DESIGN §5) needs the true time at which the leader sampled a given
+Phase error (docs/metrics.md) needs the true time at which the leader sampled a given
 (fractional) step: the world knows it from the leader's own commands, interpolated between
 its ticks and extrapolated at the edges with the leader's recent real period.
 """
@@ -19,14 +19,14 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from synform.sim_world.formation import formation_error_m
+from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.world import World
 
-from agents.tracking_error import formation_error_m
-from network_emulator.fault_commands import fault_window_events
-from sim_world.records import TickRecord, WorldSamples
-from sim_world.world import World
 from synform import assembly
-from synform.config import Scenario
 from synform.messages import CommandMsg, Telemetry
+from synform.scenario.fault_commands import fault_window_events
+from synform.scenario.schema import Scenario
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
 

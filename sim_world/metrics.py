@@ -1,4 +1,4 @@
-"""Run metrics from ground truth (DESIGN §5): one definition for sim, up, report and bench.
+"""Run metrics from ground truth (docs/metrics.md): one definition for sim, up, report and bench.
 
 * formation error of follower i: distance from its true position to the eq. 5 slot
   computed from its leader's true pose at the same true time;
@@ -16,9 +16,9 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from synform.sim_world.records import TickRecord, WorldSamples
 
-from sim_world.records import TickRecord, WorldSamples
-from synform.config import Scenario
+from synform.scenario.schema import Scenario
 
 # Modes that aim at the leader's state for now.
 SYNC_MODES = ("buffer", "syn_point", "envelope", "none")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sim_world.unicycle import step_pose
+from synform.sim_world.unicycle import step_pose
 
 
 @dataclass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,3 +85,6 @@ class Telemetry:
     counters: dict[str, int]  # the core's counters plus the process's drops
     cpu_s: float  # process CPU time so far
     rss_mb: float  # peak resident set size
+
+
+ROBOT_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")

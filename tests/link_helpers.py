@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from network_emulator.link_models import Link
-from synform.assembly import build_links
-from synform.config import Scenario, scenario_from_dict
+from synform.network_emulator.link_models import Link
+
+from synform.assembly.links import build_links
+from synform.scenario.loading import scenario_from_dict
+from synform.scenario.schema import Scenario
 
 PERIOD_S = 0.1
 

@@ -17,8 +17,6 @@ import time
 import uuid
 from pathlib import Path
 
-import pytest
-
 MARK_ENV = "SYNFORM_TEST_MARK"
 
 
@@ -120,10 +118,3 @@ class Lines:
     def finish(self, timeout_s: float = 5.0) -> str:
         self._thread.join(timeout_s)
         return self.text()
-
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.cleanup()

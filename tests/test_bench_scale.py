@@ -11,10 +11,9 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from runtime_procs import procs  # noqa: F401
 
-from synform.config import scenario_from_dict
-from synform.formation_gen import slots, to_toml, tree_scenario
+from synform.scenario.loading import scenario_from_dict
+from synform.tools.formation_gen import slots, to_toml, tree_scenario
 
 
 @pytest.mark.parametrize(("n", "branching"), [(1, 2), (7, 2), (40, 3), (100, 2)])
@@ -47,7 +46,7 @@ def test_same_arguments_same_scenario() -> None:
     assert to_toml(tree_scenario(30, seed=3)) != to_toml(tree_scenario(30, seed=4))
 
 
-def test_bench_scale_writes_json(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_bench_scale_writes_json(procs, tmp_path: Path) -> None:
     out = tmp_path / "scale.json"
     p = procs.start(
         [

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import pytest
-
-from agents.clock import ClockEvent, SkewedClock, first_tick_mono
+from synform.agents.clock import ClockEvent, SkewedClock, first_tick_mono
 
 
 def test_offset_and_drift() -> None:

@@ -6,12 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from synform.config import (
-    ScenarioError,
-    bundled_scenarios,
-    load_scenario,
-    resolve_scenario,
-)
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
 
 BASE = """
 duration_s = 5.0

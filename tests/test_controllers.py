@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.control.io_linearization import IoLinearizationParams, io_linearization_command
-from agents.control.mpc import MpcController, MpcParams
-from agents.tracking_error import formation_error_m, tracking_error
-from sim_world.unicycle import step_pose
+from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
+from synform.agents.control.mpc import MpcController, MpcParams
+from synform.agents.tracking_error import tracking_error
+from synform.sim_world.formation import formation_error_m
+from synform.sim_world.unicycle import step_pose
 
 
 @pytest.fixture(scope="module")

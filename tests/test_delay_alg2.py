@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-
-from agents.delay import Status
-from agents.delay.alg2_ordered_buffer import OrderedBuffer
-from tests.delay_fixtures import PERIOD, arrivals, params, target_step
+from delay_fixtures import PERIOD, arrivals, params, target_step
+from synform.agents.delay import Status
+from synform.agents.delay.alg2_ordered_buffer import OrderedBuffer
 
 
 def run(buf: OrderedBuffer, inboxes: dict, steps: range) -> list:

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-
-from agents.delay import Status
-from agents.delay.alg3_syn_point import SynPointBuffer
-from tests.delay_fixtures import PERIOD, arrivals, params, target_step
+from delay_fixtures import PERIOD, arrivals, params, target_step
+from synform.agents.delay import Status
+from synform.agents.delay.alg3_syn_point import SynPointBuffer
 
 
 def run(buf, inboxes, steps, clock_offset_s=0.0):

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from agents.delay import Status
-from agents.delay.delay_free import DelayFree
-from agents.delay.naive import NaiveLatest
+from delay_fixtures import PERIOD, leader_msg, params, target_step
+from synform.agents.delay import Status
+from synform.agents.delay.delay_free import DelayFree
+from synform.agents.delay.naive import NaiveLatest
+
 from synform.messages import Received
-from tests.delay_fixtures import PERIOD, leader_msg, params, target_step
 
 
 def test_naive_takes_the_last_arrival_even_if_older() -> None:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from delay_fixtures import PERIOD, leader_msg, params
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synform.agents.delay import DELAY_MODES, Status, make_leader_source
+from synform.agents.delay.msg_ring import RingSource
 
-from agents.delay import DELAY_MODES, Status, make_leader_source
-from agents.delay.msg_ring import RingSource
 from synform.messages import Received
-from tests.delay_fixtures import PERIOD, leader_msg, params
 
 message = st.tuples(
     st.integers(0, 60),  # seq

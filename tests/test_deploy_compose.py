@@ -18,8 +18,9 @@ import yaml
 
 from synform.cli.deploy_cmd import compose_text
 from synform.cli.main import cli
-from synform.config import Scenario, bundled_scenarios, load_scenario, scenario_from_dict
-from synform.deploy_compose import (
+from synform.scenario.loading import bundled_scenarios, load_scenario, scenario_from_dict
+from synform.scenario.schema import Scenario
+from synform.tools.deploy_compose import (
     ENVIRONMENT,
     LISTEN_ENDPOINT,
     ROUTER_ENDPOINT,
@@ -123,8 +124,7 @@ def test_strings_yaml_would_reinterpret_stay_strings(configs: Path) -> None:
 
 @pytest.mark.parametrize("path", [CHECKED_IN, CHECKED_IN.with_name("compose.secure.yaml")])
 def test_every_service_command_parses_with_the_real_cli(path: Path) -> None:
-    """Flags and values must exist in this build's CLI (a command not built yet is
-    reported as a skip, never silently accepted)."""
+    """Every service's subcommand, flags and values exist in this build's CLI."""
     doc = yaml.safe_load(path.read_text())
     missing = []
     for svc in doc["services"].values():
@@ -133,8 +133,7 @@ def test_every_service_command_parses_with_the_real_cli(path: Path) -> None:
             missing.append(svc["command"][0])
             continue
         sub.make_context(svc["command"][0], list(svc["command"][1:]))  # raises on a bad flag
-    if missing:
-        pytest.skip(f"not in this build yet: synform {', '.join(sorted(set(missing)))}")
+    assert not missing, f"no such subcommand: synform {', '.join(sorted(set(missing)))}"
 
 
 def test_the_dockerfile_copies_every_package_and_builds_the_solver() -> None:
@@ -171,7 +170,8 @@ def test_a_non_editable_install_gets_every_package() -> None:
         rel = init.parent.relative_to(REPO)
         if rel.parts[0] in {"tests", "build"} or rel.parts[0].startswith("."):
             continue
-        found.add(renamed.get(str(rel), ".".join(rel.parts)))
+        top = renamed.get(rel.parts[0])
+        found.add(".".join([top, *rel.parts[1:]]) if top else ".".join(rel.parts))
     assert found == listed
 
 

@@ -15,12 +15,12 @@ import msgpack
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from runtime_procs import free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import free_endpoint, synform
 
-from network_emulator.fault_commands import FaultControl
 from synform import assembly, wire
-from synform.config import load_scenario, resolve_scenario, scenario_from_dict
-from synform.transport import Bus
+from synform.assembly.fault_control import FaultControl
+from synform.runtime.transport import Bus
+from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 
 PERIOD_S = 0.1
 SEND_EVERY_S = 0.01
@@ -103,7 +103,7 @@ def fault(ep: str, *args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture
-def emulator(procs, tmp_path: Path):  # noqa: F811
+def emulator(procs, tmp_path: Path):
     path = tmp_path / "faults.toml"
     path.write_text(SCENARIO)
     ep = free_endpoint()

@@ -12,12 +12,12 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from runtime_procs import free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import free_endpoint, synform
 from scipy import stats as sps
 
 from synform import assembly, wire
-from synform.config import load_scenario
-from synform.transport import Bus
+from synform.runtime.transport import Bus
+from synform.scenario.loading import load_scenario
 
 N = 1000
 SEND_EVERY_S = 0.002
@@ -48,7 +48,7 @@ phi_deg = 0.0
 """
 
 
-def test_delays_losses_copies_and_bit_flips_are_the_models(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_delays_losses_copies_and_bit_flips_are_the_models(procs, tmp_path: Path) -> None:
     path = tmp_path / "stats.toml"
     path.write_text(SCENARIO)
     scn = load_scenario(path)

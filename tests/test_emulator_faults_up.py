@@ -9,7 +9,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from runtime_procs import Lines, free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import Lines, free_endpoint, synform
 
 SCENARIO = """
 name = "faults_up"
@@ -34,7 +34,7 @@ phi_deg = 30.0
 """
 
 
-def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -> None:
     path = tmp_path / "faults_up.toml"
     path.write_text(SCENARIO)
     ep, out = free_endpoint(), tmp_path / "run"

@@ -16,11 +16,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
+from synform.agents.delay.envelope import EnvelopeSync
 
-from agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
-from agents.delay.envelope import EnvelopeSync
-from synform.config import ScenarioError, load_scenario
 from synform.messages import Received, StateMsg
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import load_scenario
 
 D = 0.1  # δ
 PARAMS = DelayParams(dmin_steps=0, dmax_steps=10, period_s=D, max_ahead_steps=10)

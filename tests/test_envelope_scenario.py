@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim_world.simulator import simulate
-from synform.config import load_scenario
+from synform.scenario.loading import load_scenario
+from synform.sim.simulator import simulate
 
 PAPER_FORMATION_S = 30.3
 

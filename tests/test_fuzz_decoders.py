@@ -15,9 +15,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from network_emulator.fault_commands import FaultCommandError, parse_fault_command
-from synform import chaos, wire
-from synform.config import ScenarioError, load_scenario, resolve_scenario, scenario_from_dict
+from synform import wire
+from synform.scenario.chaos_plan import ChaosError, plan_from_dict
+from synform.scenario.fault_commands import FaultCommandError, parse_fault_command
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
+from synform.wire.garbage import garbage, templates
 
 
 def fast(n: int) -> settings:
@@ -27,7 +30,7 @@ def fast(n: int) -> settings:
     )
 
 
-TEMPLATES = chaos.templates("f1")
+TEMPLATES = templates("f1")
 DECODERS = list(TEMPLATES)
 
 scalars = st.one_of(
@@ -102,7 +105,7 @@ def test_flood_garbage_is_always_refused(seed: int) -> None:
     rng = random.Random(seed)
     for decode, valid in TEMPLATES.items():
         for _ in range(20):
-            payload = chaos.garbage(rng, decode, valid)
+            payload = garbage(rng, decode, valid)
             with pytest.raises(wire.WireError):
                 decode(payload)
 
@@ -141,6 +144,6 @@ def test_a_served_scenario_with_one_hostile_field_is_refused_in_one_line(data) -
 @given(st.dictionaries(st.sampled_from(["seed", "hold_s", "fault", "x"]), values, max_size=3))
 def test_chaos_plans_refuse_in_one_line(raw: dict) -> None:
     try:
-        chaos.plan_from_dict(raw)
-    except chaos.ChaosError as exc:
+        plan_from_dict(raw)
+    except ChaosError as exc:
         assert "\n" not in str(exc)

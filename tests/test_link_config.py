@@ -10,13 +10,9 @@ from click.testing import CliRunner
 from link_helpers import scenario
 
 from synform.cli.main import cli
-from synform.config import (
-    Scenario,
-    ScenarioError,
-    bundled_scenarios,
-    load_scenario,
-    scenario_from_dict,
-)
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import bundled_scenarios, load_scenario, scenario_from_dict
+from synform.scenario.schema import Scenario
 
 UNIFORM = {"dist": "uniform", "min_s": 0.0, "max_s": 1.0}
 

@@ -8,17 +8,17 @@ import json
 import pytest
 from link_helpers import links, scenario, send
 
-from network_emulator.fault_commands import (
+from synform.assembly.fault_control import FaultControl
+from synform.assembly.links import build_links
+from synform.scenario.fault_commands import (
     ClearFaults,
     FaultCommandError,
-    FaultControl,
     SetFaults,
     ShowFaults,
     compact_changes,
     parse_fault_command,
 )
-from synform.assembly import build_links
-from synform.config import GilbertElliottLossCfg, UniformDelayCfg
+from synform.scenario.network import GilbertElliottLossCfg, UniformDelayCfg
 
 NET = {"dmax_s": 1.0, "delay": {"dist": "uniform_steps", "min_steps": 0, "max_steps": 10}}
 

@@ -8,9 +8,8 @@ import itertools
 import numpy as np
 import pytest
 from link_helpers import delays_s, link, links, send
-
-from network_emulator.link_models import link_rng
-from network_emulator.loss_models import GilbertElliottLoss
+from synform.network_emulator.link_models import link_rng
+from synform.network_emulator.loss_models import GilbertElliottLoss
 
 UNIFORM = {"dist": "uniform", "min_s": 0.0, "max_s": 1.0}
 NET = {"dmax_s": 1.0, "delay": UNIFORM}

@@ -6,9 +6,9 @@ import json
 
 from click.testing import CliRunner
 
-from sim_world.simulator import simulate
 from synform.cli.main import cli
-from synform.config import load_scenario, resolve_scenario
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim.simulator import simulate
 
 PARTITION = 'network.faults=[{match="leader->*",at_s=4.0,for_s=2.0,partition=true}]'
 

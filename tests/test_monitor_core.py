@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from synform.messages import PoseMsg
-from synform.monitor import PoseGroups, TrueClock
+from synform.runtime.monitor_process import PoseGroups, TrueClock
 
 
 def test_true_clock_takes_the_least_delayed_publication() -> None:

@@ -9,12 +9,12 @@ import urllib.request
 from pathlib import Path
 
 import msgpack
-from runtime_procs import Lines, free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import Lines, free_endpoint, synform
 from test_rerun_log import read_rrd
 
 from synform import wire
 from synform.messages import PoseMsg, Telemetry
-from synform.transport import Bus
+from synform.runtime.transport import Bus
 
 SCENARIO = "paper_4_1_line"
 
@@ -29,7 +29,7 @@ def _telemetry(robot: str, step: int, v_mps: float) -> Telemetry:
     )  # fmt: skip
 
 
-def _start(procs, endpoint: str, *args: str):  # noqa: F811
+def _start(procs, endpoint: str, *args: str):
     em = procs.start(synform("emulator", "--scenario", SCENARIO, "--listen", endpoint))
     mon = procs.start(synform("monitor", "--connect", endpoint, *args))
     err = Lines(mon.stderr)
@@ -37,7 +37,7 @@ def _start(procs, endpoint: str, *args: str):  # noqa: F811
     return em, mon, err
 
 
-def test_garbage_is_counted_and_the_recording_closes_on_sigint(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_garbage_is_counted_and_the_recording_closes_on_sigint(procs, tmp_path: Path) -> None:
     endpoint, rrd = free_endpoint(), tmp_path / "m.rrd"
     em, mon, err = _start(procs, endpoint, "--save", str(rrd))
     fleet = wire.DEFAULT_FLEET
@@ -81,7 +81,7 @@ def test_garbage_is_counted_and_the_recording_closes_on_sigint(procs, tmp_path: 
     assert procs.leftovers() == []
 
 
-def test_web_viewer_is_served_on_loopback_and_stops_with_the_monitor(procs) -> None:  # noqa: F811
+def test_web_viewer_is_served_on_loopback_and_stops_with_the_monitor(procs) -> None:
     endpoint = free_endpoint()
     em, mon, _ = _start(procs, endpoint, "--web")
     out = Lines(mon.stdout)

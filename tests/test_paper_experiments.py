@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from sim_world.simulator import simulate
-from synform.assembly import build_links
-from synform.config import load_scenario, resolve_scenario
+from synform.assembly.links import build_links
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim.simulator import simulate
 
 A_MAX, V_MAX, TOL = 5.0, 2.0, 1e-6
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from synform.sim_world.ground_truth import GroundTruth
+from synform.sim_world.recovery import recovery
 
-from sim_world.ground_truth import GroundTruth
-from synform import chaos
-from synform.config import load_scenario, resolve_scenario
 from synform.messages import CommandMsg
+from synform.scenario.chaos_plan import ChaosError, load_plan
+from synform.scenario.loading import load_scenario, resolve_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 TRIO = load_scenario(resolve_scenario("chaos_trio"))
@@ -18,7 +19,7 @@ TRIO = load_scenario(resolve_scenario("chaos_trio"))
 @pytest.mark.parametrize("name", ["trio", "soak"])
 def test_the_bundled_plans_are_valid(name: str) -> None:
     scn = TRIO if name == "trio" else load_scenario(resolve_scenario("default"), ["duration_s=150"])
-    plan = chaos.load_plan(REPO / "configs" / "chaos" / f"{name}.toml", scn)
+    plan = load_plan(REPO / "configs" / "chaos" / f"{name}.toml", scn)
     assert plan.fault and [f.at_s for f in plan.fault] == sorted(f.at_s for f in plan.fault)
 
 
@@ -45,8 +46,8 @@ def test_the_bundled_plans_are_valid(name: str) -> None:
 def test_a_bad_plan_is_one_line_naming_the_field(tmp_path: Path, text: str, needle: str) -> None:
     path = tmp_path / "p.toml"
     path.write_text(text)
-    with pytest.raises(chaos.ChaosError) as exc:
-        chaos.load_plan(path, TRIO)
+    with pytest.raises(ChaosError) as exc:
+        load_plan(path, TRIO)
     assert needle in str(exc.value) and "\n" not in str(exc.value)
 
 
@@ -58,21 +59,21 @@ def _err(bad_from: float, bad_to: float) -> list[float]:
 
 
 def test_recovery_is_the_first_time_the_formation_stays_under_the_threshold() -> None:
-    r = chaos.recovery(T, {"f1": _err(5.0, 9.0), "f2": _err(5.0, 7.0)}, 5.0, 6.0, 0.2, 3.0)
+    r = recovery(T, {"f1": _err(5.0, 9.0), "f2": _err(5.0, 7.0)}, 5.0, 6.0, 0.2, 3.0)
     assert r["recovered_at_s"] == pytest.approx(9.0) and r["recovery_s"] == pytest.approx(4.0)
     assert r["peak_error_m"] == 0.5 and r["settled_before"] is True
 
 
 def test_a_formation_that_never_left_recovers_at_once_and_one_that_never_returns_not() -> None:
-    calm = chaos.recovery(T, {"f1": _err(0, 0)}, 5.0, 15.0, 0.2, 3.0)
+    calm = recovery(T, {"f1": _err(0, 0)}, 5.0, 15.0, 0.2, 3.0)
     assert calm["recovery_s"] == 0.0
-    lost = chaos.recovery(T, {"f1": _err(5.0, 99.0)}, 5.0, 5.0, 0.2, 3.0)
+    lost = recovery(T, {"f1": _err(5.0, 99.0)}, 5.0, 5.0, 0.2, 3.0)
     assert lost["recovery_s"] is None and lost["recovered_at_s"] is None
 
 
 def test_a_dip_under_the_threshold_shorter_than_the_hold_is_not_recovery() -> None:
     err = [e if not 8.0 <= t < 9.0 else 0.05 for t, e in zip(T, _err(5.0, 12.0), strict=True)]
-    r = chaos.recovery(T, {"f1": err}, 5.0, 5.0, 0.2, 3.0)
+    r = recovery(T, {"f1": err}, 5.0, 5.0, 0.2, 3.0)
     assert r["recovered_at_s"] == pytest.approx(12.0)
 
 

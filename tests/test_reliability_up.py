@@ -22,7 +22,7 @@ import json
 from pathlib import Path
 
 import pytest
-from runtime_procs import free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import free_endpoint, synform
 
 REPO = Path(__file__).resolve().parents[1]
 RECOVERY_KILL_S = 25.0

@@ -10,12 +10,12 @@ import pytest
 from click.testing import CliRunner
 from matplotlib.image import imread
 
-from sim_world.simulator import simulate
 from synform.cli.main import cli
-from synform.config import load_scenario, resolve_scenario, scenario_from_dict
-from synform.report.build import build_report
-from synform.report.figures import FIGURES
-from synform.runfolder import write_run
+from synform.observe.report.build import build_report
+from synform.observe.report.figures import FIGURES
+from synform.observe.run_folder import write_run
+from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
+from synform.sim.simulator import simulate
 
 
 def _write(tmp: Path, scn_name: str | None, duration_s: float, raw: dict | None = None) -> Path:

@@ -11,13 +11,13 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 from click.testing import CliRunner
+from synform.sim_world.formation import desired_pose
+from synform.sim_world.records import TickRecord
 
-from agents.tracking_error import desired_pose
-from sim_world.records import TickRecord
-from sim_world.simulator import SimResult, simulate
 from synform.cli.main import cli
-from synform.config import load_scenario, resolve_scenario
-from synform.rerun_log import FormationLogger, local_timeline, record_run
+from synform.observe.recording import FormationLogger, local_timeline, record_run
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim.simulator import SimResult, simulate
 
 
 def read_rrd(path: Path) -> dict[str, dict[str, list]]:

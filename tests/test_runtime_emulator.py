@@ -10,13 +10,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from runtime_procs import free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import free_endpoint, synform
 
 from synform import wire
 from synform.cli.runtime_common import fetch_scenario
-from synform.config import load_scenario
 from synform.messages import StateMsg
-from synform.transport import Bus
+from synform.runtime.transport import Bus
+from synform.scenario.loading import load_scenario
 
 SCENARIO = """
 name = "relay"
@@ -50,7 +50,7 @@ def _collect(bus: Bus, key: str) -> tuple[list[tuple[str, bytes]], threading.Con
     return got, cond
 
 
-def test_emulator_relays_links_byte_for_byte(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_emulator_relays_links_byte_for_byte(procs, tmp_path: Path) -> None:
     path = tmp_path / "relay.toml"
     path.write_text(SCENARIO)
     ep = free_endpoint()
@@ -86,7 +86,7 @@ def test_emulator_relays_links_byte_for_byte(procs, tmp_path: Path) -> None:  # 
     assert "Traceback" not in err
 
 
-def test_emulator_refuses_a_bad_scenario_in_one_line(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_emulator_refuses_a_bad_scenario_in_one_line(procs, tmp_path: Path) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(SCENARIO.replace("delay_s = 0.05", "delay_s = -1"))
     em = procs.start(synform("emulator", "--scenario", str(path), "--listen", free_endpoint()))

@@ -8,10 +8,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from synform.sim_world.ground_truth import GroundTruth, tick_time_at
 
-from sim_world.ground_truth import GroundTruth, tick_time_at
-from synform.config import scenario_from_dict
 from synform.messages import CommandMsg, Telemetry
+from synform.scenario.loading import scenario_from_dict
 
 SCN = scenario_from_dict(
     {

@@ -11,12 +11,12 @@ import socket
 import subprocess
 
 import pytest
-from runtime_procs import Lines, free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import Lines, free_endpoint, synform
 
 UP_S = 60.0  # start-up (imports, solver builds) on a busy 2-core machine
 
 
-def _start_up(procs, *extra: str) -> tuple[subprocess.Popen, Lines, dict[str, int]]:  # noqa: F811
+def _start_up(procs, *extra: str) -> tuple[subprocess.Popen, Lines, dict[str, int]]:
     up = procs.start(
         synform("up", "default", "--duration", "30", "--listen", free_endpoint(), "--quiet", *extra)
     )
@@ -28,7 +28,7 @@ def _start_up(procs, *extra: str) -> tuple[subprocess.Popen, Lines, dict[str, in
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_stop_signal_stops_every_process(procs, sig: int, code: int) -> None:  # noqa: F811
+def test_a_stop_signal_stops_every_process(procs, sig: int, code: int) -> None:
     up, err, _ = _start_up(procs)
     up.send_signal(sig)
     assert up.wait(timeout=30) == code
@@ -37,7 +37,7 @@ def test_a_stop_signal_stops_every_process(procs, sig: int, code: int) -> None: 
     assert "Traceback" not in text and "killed" not in text and "exited" not in text, text
 
 
-def test_a_dead_agent_is_named_and_the_rest_stop_cleanly(procs) -> None:  # noqa: F811
+def test_a_dead_agent_is_named_and_the_rest_stop_cleanly(procs) -> None:
     up, err, pids = _start_up(procs)
     os.kill(pids["f2"], signal.SIGKILL)
     assert up.wait(timeout=30) == 1
@@ -49,14 +49,14 @@ def test_a_dead_agent_is_named_and_the_rest_stop_cleanly(procs) -> None:  # noqa
     assert procs.leftovers() == []
 
 
-def test_children_die_with_a_killed_up(procs) -> None:  # noqa: F811
+def test_children_die_with_a_killed_up(procs) -> None:
     up, _, _ = _start_up(procs)
     up.kill()
     up.wait(timeout=10)
     assert procs.leftovers(wait_s=15.0) == []
 
 
-def test_a_busy_port_is_reported_and_nothing_is_left(procs) -> None:  # noqa: F811
+def test_a_busy_port_is_reported_and_nothing_is_left(procs) -> None:
     ep = free_endpoint()
     host, port = ep.removeprefix("tcp/").split(":")
     with socket.socket() as s:
@@ -69,7 +69,7 @@ def test_a_busy_port_is_reported_and_nothing_is_left(procs) -> None:  # noqa: F8
     assert procs.leftovers() == []
 
 
-def test_a_bad_scenario_starts_nothing(procs) -> None:  # noqa: F811
+def test_a_bad_scenario_starts_nothing(procs) -> None:
     up = procs.start(synform("up", "default", "--set", "robots.f1.rho_m=-1"))
     _, err = up.communicate(timeout=30)
     assert up.returncode == 2

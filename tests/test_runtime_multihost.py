@@ -15,10 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from runtime_procs import procs, synform  # noqa: F401
+from runtime_procs import synform
 
-from synform.config import load_scenario, resolve_scenario
-from synform.security import DICTIONARY_FILE, ROUTER, agent_process, process_file, write_secrets
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.security.acl import ROUTER, agent_process
+from synform.security.credentials import DICTIONARY_FILE, process_file, write_secrets
 
 PORT = 7447
 
@@ -107,10 +108,9 @@ def _own_secrets(scn_dir: Path, process: str, host_dir: Path) -> Path:
 
 
 @pytest.fixture
-def hosts(procs, case: Case):  # noqa: F811
+def hosts(procs, case: Case):
     reason = _can_use_namespaces()
-    if reason is not None:
-        pytest.skip(reason)
+    assert reason is None, f"multi-host tests need network namespaces: {reason}"
     scn = load_scenario(resolve_scenario(case.scenario))
     h = Hosts(["world", *scn.robots])
     try:
@@ -122,7 +122,7 @@ def hosts(procs, case: Case):  # noqa: F811
 
 
 def test_formation_settles_across_namespaces(
-    procs,  # noqa: F811
+    procs,
     hosts: Hosts,
     case: Case,
     tmp_path: Path,

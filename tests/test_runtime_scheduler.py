@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 import time
 
-from network_emulator.scheduler import DeliveryScheduler, LatenessLog
+from synform.runtime.delivery_scheduler import DeliveryScheduler, LatenessLog
 
 
 def _collect(n: int):

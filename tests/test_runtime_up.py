@@ -22,18 +22,18 @@ import json
 from pathlib import Path
 
 import pytest
-from runtime_procs import free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import free_endpoint, synform
 
-from sim_world.simulator import simulate
-from synform.config import load_scenario, resolve_scenario
-from synform.runfolder import read_world, write_run
+from synform.observe.run_folder import read_world, write_run
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim.simulator import simulate
 
 DURATION_S = 60.0  # the paper's formation at 30.3 s; this seed's sim at 31.0 s. Under heavy
 # load a few-ms timing slip can move a syn point, making the run another random draw: over
 # seeds 1-30, 29 settle within 60 s in the sim (3 of them only after 45 s).
 
 
-def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path) -> None:
     out = tmp_path / "run"
     up = procs.start(
         synform("up", "paper_4_3", "--duration", str(DURATION_S), "--listen", free_endpoint(),

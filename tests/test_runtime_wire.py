@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synform import wire
-from synform.config import load_scenario, resolve_scenario, scenario_from_dict
 from synform.messages import CommandMsg, PoseMsg, Telemetry
+from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 
 TEL = Telemetry(
     robot="f1",

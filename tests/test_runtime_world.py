@@ -10,11 +10,11 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from runtime_procs import free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import free_endpoint, synform
 
 from synform import wire
 from synform.messages import CommandMsg, PoseMsg
-from synform.transport import Bus
+from synform.runtime.transport import Bus
 
 SOLO = """
 name = "solo"
@@ -29,7 +29,7 @@ def _pose(bus: Bus, rid: str) -> PoseMsg | None:
     return wire.decode_pose(replies[0][1]) if replies else None
 
 
-def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -> None:
     path = tmp_path / "solo.toml"
     path.write_text(SOLO)
     ep = free_endpoint()
@@ -79,7 +79,7 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
     assert 1.0 < x_end < 2.0  # moved at 1 m/s from its command's arrival until t = 2 s
 
 
-def test_agent_without_world_holds_still_and_stops_cleanly(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_agent_without_world_holds_still_and_stops_cleanly(procs, tmp_path: Path) -> None:
     path = tmp_path / "solo.toml"
     path.write_text(SOLO)
     ep = free_endpoint()
@@ -100,7 +100,7 @@ def test_agent_without_world_holds_still_and_stops_cleanly(procs, tmp_path: Path
     assert "waiting for the world" in err and "Traceback" not in err
 
 
-def test_agent_refuses_an_unknown_robot(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_agent_refuses_an_unknown_robot(procs, tmp_path: Path) -> None:
     path = tmp_path / "solo.toml"
     path.write_text(SOLO)
     ep = free_endpoint()
@@ -111,7 +111,7 @@ def test_agent_refuses_an_unknown_robot(procs, tmp_path: Path) -> None:  # noqa:
     assert "--robot 'nobody': not in scenario 'solo'" in err
 
 
-def test_an_agent_runs_on_its_own_clock_and_moves_its_robot(procs, tmp_path: Path) -> None:  # noqa: F811
+def test_an_agent_runs_on_its_own_clock_and_moves_its_robot(procs, tmp_path: Path) -> None:
     path = tmp_path / "solo.toml"
     path.write_text(SOLO)
     ep = free_endpoint()

@@ -12,16 +12,16 @@ import pytest
 import yaml
 
 from synform.cli.deploy_cmd import compose_text
-from synform.config import Scenario, load_scenario
-from synform.deploy_compose import SECRETS_MOUNT, ScenarioSource, compose
-from synform.security import (
-    ROUTER,
-    agent_process,
+from synform.scenario.loading import load_scenario
+from synform.scenario.schema import Scenario
+from synform.security.acl import ROUTER, agent_process
+from synform.security.credentials import (
     check_router_overlay,
     load_overlay,
     overlay_user,
     write_secrets,
 )
+from synform.tools.deploy_compose import SECRETS_MOUNT, ScenarioSource, compose
 
 REPO = Path(__file__).resolve().parents[1]
 CHECKED_IN = REPO / "deploy" / "compose.secure.yaml"

@@ -10,18 +10,15 @@ import shutil
 from pathlib import Path
 
 import pytest
-from runtime_procs import Lines, procs, synform  # noqa: F401
-from test_security_tls import pki  # noqa: F401
+from runtime_procs import Lines, synform
 from zenoh_sessions import Session, client_config, free_endpoint
 
 from synform import wire
-from synform.config import load_scenario, resolve_scenario
-from synform.security import ROUTER, SecurityError, load_overlay, process_file, write_secrets
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.security.acl import ROUTER
+from synform.security.credentials import SecurityError, load_overlay, process_file, write_secrets
 
-pytestmark = [
-    pytest.mark.timeout(60),
-    pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl"),
-]
+pytestmark = pytest.mark.timeout(60)
 
 SCENARIO = "paper_4_1_line"
 
@@ -34,7 +31,7 @@ def _add_tls(secrets_dir: Path, process: str, tls: dict[str, object]) -> None:
 
 
 @pytest.fixture
-def secrets_dir(pki: Path, tmp_path: Path) -> Path:  # noqa: F811
+def secrets_dir(pki: Path, tmp_path: Path) -> Path:
     d = tmp_path / "secrets"
     write_secrets(load_scenario(resolve_scenario(SCENARIO)), d)
     for name in ("ca.crt", "router.crt", "router.key", "agent-f1.crt", "agent-f1.key"):
@@ -48,7 +45,7 @@ def secrets_dir(pki: Path, tmp_path: Path) -> Path:  # noqa: F811
     return d
 
 
-def test_mutual_tls_from_the_secrets_folder(procs, secrets_dir: Path) -> None:  # noqa: F811
+def test_mutual_tls_from_the_secrets_folder(procs, secrets_dir: Path) -> None:
     endpoint = free_endpoint().replace("tcp/", "tls/")
     emulator = procs.start(synform("emulator", "--scenario", SCENARIO, "--listen", endpoint,
                                    "--secrets", str(secrets_dir)))  # fmt: skip

@@ -12,12 +12,13 @@ import threading
 from pathlib import Path
 
 import pytest
-from runtime_procs import Lines, free_endpoint, procs, synform  # noqa: F401
+from runtime_procs import Lines, free_endpoint, synform
 from zenoh_sessions import Session, client_config
 
 from synform import wire
-from synform.config import load_scenario, resolve_scenario
-from synform.security import forged_keys_for, load_overlay, probe_forgery
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.security.credentials import load_overlay
+from synform.security.forgery_probe import forged_keys_for, probe_forgery
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -33,7 +34,7 @@ def _secrets(tmp_path: Path) -> Path:
     return out
 
 
-def _refused(procs, endpoint: str, *secrets: str) -> subprocess.CompletedProcess:  # noqa: F811
+def _refused(procs, endpoint: str, *secrets: str) -> subprocess.CompletedProcess:
     """An agent for f1 started with ``secrets``; it must give up long before its
     (deliberately huge) connect timeout."""
     p = procs.start(synform("agent", "--robot", "f1", "--connect", endpoint,
@@ -43,7 +44,7 @@ def _refused(procs, endpoint: str, *secrets: str) -> subprocess.CompletedProcess
 
 
 def test_a_secured_run_refuses_forgeries_and_wrong_passwords_and_settles(
-    procs,  # noqa: F811
+    procs,
     tmp_path: Path,
 ) -> None:
     secrets_dir = _secrets(tmp_path)
@@ -97,7 +98,7 @@ def test_a_secured_run_refuses_forgeries_and_wrong_passwords_and_settles(
 
 
 def test_up_secure_generates_credentials_for_the_run_and_deletes_them(
-    procs,  # noqa: F811
+    procs,
     tmp_path: Path,
 ) -> None:
     tmp = tmp_path / "tmp"
@@ -117,7 +118,7 @@ def test_up_secure_generates_credentials_for_the_run_and_deletes_them(
 
 
 def test_secrets_made_for_another_scenario_stop_everything_before_it_starts(
-    procs,  # noqa: F811
+    procs,
     tmp_path: Path,
 ) -> None:
     secrets_dir = _secrets(tmp_path)  # for paper_4_1_line: no f3, f4

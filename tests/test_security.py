@@ -9,22 +9,21 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from zenoh_sessions import client_config, parse, router_config
 
 from synform import wire
-from synform.config import Scenario, load_scenario
-from synform.security import (
+from synform.scenario.loading import load_scenario
+from synform.scenario.schema import Scenario
+from synform.security.acl import ROUTER, access_control, client_processes
+from synform.security.credentials import (
     DICTIONARY_FILE,
-    ROUTER,
     SecurityError,
-    access_control,
-    client_processes,
     load_overlay,
     merge_config,
     router_overlay,
     secure_overlays,
     write_secrets,
 )
-from tests.zenoh_sessions import client_config, parse, router_config
 
 
 @pytest.fixture

@@ -4,70 +4,27 @@ loopback: certificates made with openssl here, credentials and ACL layered on to
 from __future__ import annotations
 
 import contextlib
-import shlex
-import shutil
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 import zenoh
+from zenoh_sessions import Session, client_config, free_endpoint, router_config
 
 from synform import wire
-from synform.config import load_scenario
-from synform.security import (
-    ROUTER,
+from synform.scenario.loading import load_scenario
+from synform.security.acl import ROUTER
+from synform.security.credentials import (
     SecurityError,
-    diagnose_connect,
     merge_config,
-    probe_forgery,
     secure_overlays,
     tls_client_overlay,
     tls_router_overlay,
 )
-from tests.zenoh_sessions import Session, client_config, free_endpoint, router_config
+from synform.security.diagnostics import diagnose_connect
+from synform.security.forgery_probe import probe_forgery
 
-pytestmark = [
-    pytest.mark.timeout(60),
-    pytest.mark.skipif(
-        shutil.which("openssl") is None, reason="needs openssl to make certificates"
-    ),
-]
-
-EXT = {  # rustls accepts X.509 v3 certificates only: every leaf gets its extensions
-    "router": "basicConstraints=CA:FALSE\nkeyUsage=digitalSignature\n"
-    "extendedKeyUsage=serverAuth\nsubjectAltName=DNS:emulator,DNS:localhost,IP:127.0.0.1\n",
-    "agent-f1": "basicConstraints=CA:FALSE\nkeyUsage=digitalSignature\n"
-    "extendedKeyUsage=clientAuth\nsubjectAltName=DNS:agent-f1\n",
-}
-
-
-# The commands docs/deployment.md gives (one CA; one certificate per process).
-CA = "req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 2 \
--subj /CN=synform-ca -keyout ca.key -out ca.crt"
-LEAF = (
-    "req -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -subj /CN={n} "
-    "-keyout {n}.key -out {n}.csr",
-    "x509 -req -in {n}.csr -CA ca.crt -CAkey ca.key -CAcreateserial -days 2 "
-    "-extfile {n}.ext -out {n}.crt",
-)
-
-
-def _openssl(command: str, cwd: Path) -> None:
-    subprocess.run(
-        ["openssl", *shlex.split(command)], cwd=cwd, check=True, capture_output=True, timeout=30
-    )
-
-
-@pytest.fixture(scope="module")
-def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("pki")
-    _openssl(CA, d)
-    for name, ext in EXT.items():
-        (d / f"{name}.ext").write_text(ext)
-        for command in LEAF:
-            _openssl(command.format(n=name), d)
-    return d
+pytestmark = pytest.mark.timeout(60)
 
 
 @contextlib.contextmanager

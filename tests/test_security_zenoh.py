@@ -12,18 +12,15 @@ from typing import Any
 
 import pytest
 import zenoh
+from zenoh_sessions import Session, client_config, free_endpoint, router_config
 
 from synform import wire
-from synform.config import Scenario, load_scenario
-from synform.security import (
-    ROUTER,
-    SecurityError,
-    diagnose_connect,
-    forged_keys_for,
-    probe_forgery,
-    secure_overlays,
-)
-from tests.zenoh_sessions import Session, client_config, free_endpoint, router_config
+from synform.scenario.loading import load_scenario
+from synform.scenario.schema import Scenario
+from synform.security.acl import ROUTER
+from synform.security.credentials import SecurityError, secure_overlays
+from synform.security.diagnostics import diagnose_connect
+from synform.security.forgery_probe import forged_keys_for, probe_forgery
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -6,10 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from agents.control import mpc as mpc_module
-from agents.control import solver_cache
-from agents.control.mpc import MpcController, MpcParams
+from synform.agents.control import mpc as mpc_module
+from synform.agents.control import solver_cache
+from synform.agents.control.mpc import MpcController, MpcParams
 
 ARGS = ((1.0, 0.5, 0.2), (0.5, 0.0), (1.0, 0.1), 1.0, 0.5)
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from sim_world import sync_study as ss
-from sim_world.simulator import simulate
-from synform.assembly import build_links
+from synform.assembly.links import build_links
 from synform.cli.main import cli
+from synform.sim import sync_study as ss
+from synform.sim.simulator import simulate
 
 
 @pytest.mark.parametrize("variant", ["steps", "clock_step"])

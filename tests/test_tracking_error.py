@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.tracking_error import desired_pose, error_rates, formation_error_m, tracking_error
-from sim_world.unicycle import step_pose
+from synform.agents.tracking_error import error_rates, tracking_error
+from synform.sim_world.formation import desired_pose, formation_error_m
+from synform.sim_world.unicycle import step_pose
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
-from sim_world.unicycle import rollout, step_pose
-from sim_world.world import World
+from synform.sim_world.unicycle import rollout, step_pose
+from synform.sim_world.world import World
 
 
 def _euler(pose, v, w, dt, n=200_000):

@@ -8,11 +8,12 @@ import math
 import msgpack
 import numpy as np
 import pytest
+from delay_fixtures import leader_msg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from synform.wire import WireError, decode_state, encode_state
-from tests.delay_fixtures import leader_msg
+from synform.wire.control import decode_state, encode_state
+from synform.wire.fields import WireError
 
 
 def test_state_round_trip_is_exact() -> None:

@@ -11,7 +11,7 @@ from typing import Any
 
 import zenoh
 
-from synform.security import merge_config
+from synform.security.credentials import merge_config
 
 _NO_SCOUTING = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
 

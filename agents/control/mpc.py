@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-
-from agents.control.solver_cache import compiled
-from agents.tracking_error import error_rates
+from synform.agents.control.solver_cache import compiled
+from synform.agents.tracking_error import error_rates
 
 NX, NU, NP = 5, 2, 10  # states, controls, parameters (x0 + v_j, w_j, rho, phi, d)
 

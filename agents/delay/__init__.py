@@ -6,8 +6,8 @@ paper: offset bounds from every message). All share the
 :class:`~agents.delay.source.LeaderSource` interface; :func:`make_leader_source` picks one.
 """
 
-from agents.delay.factory import DELAY_MODES, make_leader_source
-from agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status, SyncState
+from synform.agents.delay.factory import DELAY_MODES, make_leader_source
+from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status, SyncState
 
 __all__ = [
     "DELAY_MODES",

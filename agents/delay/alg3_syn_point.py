@@ -11,8 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents.delay.msg_ring import RingSource
-from agents.delay.source import DelayParams, LeaderEstimate
+from synform.agents.delay.msg_ring import RingSource
+from synform.agents.delay.source import DelayParams, LeaderEstimate
+
 from synform.messages import Received
 
 

@@ -1,6 +1,6 @@
 """Offset envelope: clock-free sync, exact as soon as the delays' extremes have been seen.
 
-Beyond the paper (DESIGN §4). A message with seq ``s`` received at ``t`` (on the receiver's
+Beyond the paper (docs/sync.md). A message with seq ``s`` received at ``t`` (on the receiver's
 own time base) left between ``t − D̄·δ`` and ``t − D·δ`` (eq. 20). The sender samples on a
 line ``L(s) = a + δ·(1 + β)·s`` (offset ``a``, relative drift ``β``), so each message is a
 strip in the ``(a, β)`` plane, and the strips of a sliding window intersect in a convex
@@ -31,9 +31,10 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from agents.delay.msg_ring import MsgRing
-from agents.delay.prediction import state_ahead
-from agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status, SyncState
+from synform.agents.delay.msg_ring import MsgRing
+from synform.agents.delay.prediction import state_ahead
+from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status, SyncState
+
 from synform.messages import Received, StateMsg
 
 WINDOW_S = 120.0  # messages older than this stop constraining the envelope

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from agents.delay.alg2_ordered_buffer import OrderedBuffer
-from agents.delay.alg3_syn_point import SynPointBuffer
-from agents.delay.delay_free import DelayFree
-from agents.delay.envelope import EnvelopeSync
-from agents.delay.naive import NaiveLatest
-from agents.delay.source import DelayParams, LeaderSource
+from synform.agents.delay.alg2_ordered_buffer import OrderedBuffer
+from synform.agents.delay.alg3_syn_point import SynPointBuffer
+from synform.agents.delay.delay_free import DelayFree
+from synform.agents.delay.envelope import EnvelopeSync
+from synform.agents.delay.naive import NaiveLatest
+from synform.agents.delay.source import DelayParams, LeaderSource
 
 _MODES: dict[str, type[LeaderSource]] = {
     "none": DelayFree,

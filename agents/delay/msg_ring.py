@@ -15,8 +15,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents.delay.prediction import state_ahead
-from agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status
+from synform.agents.delay.prediction import state_ahead
+from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status
+
 from synform.messages import Received, StateMsg
 
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents.delay.source import LeaderEstimate, LeaderSource, Status
+from synform.agents.delay.source import LeaderEstimate, LeaderSource, Status
+
 from synform.messages import Received
 
 

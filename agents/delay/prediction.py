@@ -5,8 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from sim_world.unicycle import step_pose
+from synform.sim_world.unicycle import step_pose
 
 
 def state_ahead(

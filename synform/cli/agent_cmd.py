@@ -6,9 +6,8 @@ from pathlib import Path
 
 import click
 
-from agents.clock import SkewedClock
-from agents.process import AgentProcess
 from synform import assembly
+from synform.agents.clock import SkewedClock
 from synform.cli.common import config_errors, fail
 from synform.cli.runtime_common import (
     connect_option,
@@ -20,8 +19,9 @@ from synform.cli.runtime_common import (
     secrets_option,
     setup_logging,
 )
-from synform.realtime import die_with_parent, stop_on_signals, tune_process
-from synform.security import agent_process
+from synform.runtime.agent_process import AgentProcess
+from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
+from synform.security.acl import agent_process
 
 
 @click.command("agent")

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import click
 
-from synform import formation_gen
-from synform.bench import emulator as bench_emulator
-from synform.bench import mpc as bench_mpc
-from synform.bench import scale as bench_scale
-from synform.bench import sim_speed, soak
 from synform.cli.common import config_errors, console, fail, load, set_option
 from synform.cli.runtime_common import EXIT_RUNTIME
-from synform.runfolder import write_json
+from synform.observe.run_folder import write_json
+from synform.tools import formation_gen
+from synform.tools.bench import emulator as bench_emulator
+from synform.tools.bench import mpc as bench_mpc
+from synform.tools.bench import scale as bench_scale
+from synform.tools.bench import sim_speed, soak
 
 json_option = click.option(
     "--json",
@@ -168,7 +168,7 @@ def soak_cmd(
     json_path: Path | None,
 ) -> None:
     """`synform up --chaos` for a long run (default scenario): what it survived."""
-    from synform.chaos import ChaosError
+    from synform.scenario.chaos_plan import ChaosError
 
     scn = load(scenario, ())
     try:

@@ -11,7 +11,9 @@ from typing import Any
 import click
 from rich.console import Console
 
-from synform.config import Scenario, ScenarioError, load_scenario, resolve_scenario
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.scenario.schema import Scenario
 
 # Tables stay readable when piped to a file or a CI log (no terminal width to go by).
 console = Console() if sys.stdout.isatty() else Console(width=160)

@@ -10,15 +10,10 @@ import click
 from rich.table import Table
 
 from synform.cli.common import config_errors, console, fail, set_option
-from synform.config import bundled_scenarios, load_scenario, resolve_scenario
-from synform.deploy_compose import agent_service, compose_yaml, scenario_source
-from synform.security import (
-    DICTIONARY_FILE,
-    ROUTER,
-    SecurityError,
-    client_processes,
-    write_secrets,
-)
+from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
+from synform.security.acl import ROUTER, client_processes
+from synform.security.credentials import DICTIONARY_FILE, SecurityError, write_secrets
+from synform.tools.deploy_compose import agent_service, compose_yaml, scenario_source
 
 
 @click.group("deploy")

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import click
 
-from network_emulator.router import EmulatorRouter
 from synform.cli.common import config_errors, load, set_option
 from synform.cli.runtime_common import (
     process_overlay,
@@ -15,9 +14,11 @@ from synform.cli.runtime_common import (
     secrets_option,
     setup_logging,
 )
-from synform.realtime import die_with_parent, stop_on_signals, tune_process
-from synform.security import ROUTER, check_router_overlay
-from synform.transport import DEFAULT_ENDPOINT, Bus, check_endpoint
+from synform.runtime.emulator_router import EmulatorRouter
+from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
+from synform.runtime.transport import DEFAULT_ENDPOINT, Bus, check_endpoint
+from synform.security.acl import ROUTER
+from synform.security.credentials import check_router_overlay
 
 log = logging.getLogger("synform.emulator")
 

@@ -18,8 +18,8 @@ from rich.table import Table
 from synform import wire
 from synform.cli.common import EXIT_CONFIG, console, fail
 from synform.cli.runtime_common import EXIT_RUNTIME, connect_option, fleet_option, runtime_errors
-from synform.cli.summary import LINK_COLUMNS
-from synform.transport import Bus, TransportError, check_endpoint
+from synform.observe.summary import LINK_COLUMNS
+from synform.runtime.transport import Bus, TransportError, check_endpoint
 
 
 @click.group("fault")

@@ -22,19 +22,17 @@ from synform.cli.runtime_common import (
     secrets_option,
     setup_logging,
 )
-from synform.monitor import Monitor
-from synform.realtime import die_with_parent, stop_on_signals
-from synform.rerun_log import (
-    FormationLogger,
+from synform.observe.recording import FormationLogger, close_recording, open_recording
+from synform.observe.viewer import (
     ViewerError,
-    close_recording,
     free_ports,
     grpc_url,
-    open_recording,
     serve_web,
     spawn_native,
     web_url,
 )
+from synform.runtime.monitor_process import Monitor
+from synform.runtime.realtime import die_with_parent, stop_on_signals
 
 VIEWER_STOP_S = 5.0
 

@@ -23,9 +23,9 @@ from synform.cli.common import console, fail
 def report(run_dir: Path, out_dir: Path | None, quiet: bool) -> None:
     """Draw RUN_DIR (written by `synform sim --out`) as PNG figures plus an index.html."""
     # matplotlib loads only for this command
-    from synform.report.build import write_report
-    from synform.report.figures import FIGURES
-    from synform.report.run_data import RunFolderError, load_run
+    from synform.observe.report.build import write_report
+    from synform.observe.report.figures import FIGURES
+    from synform.observe.report.run_data import RunFolderError, load_run
 
     try:
         run = load_run(run_dir)

@@ -17,9 +17,12 @@ import click
 
 from synform import wire
 from synform.cli.common import EXIT_CONFIG, fail
-from synform.config import Scenario, ScenarioError, scenario_from_dict
-from synform.security import SecurityError, diagnose_connect, load_overlay, overlay_user
-from synform.transport import DEFAULT_ENDPOINT, Bus, EndpointError, Refused, TransportError
+from synform.runtime.transport import DEFAULT_ENDPOINT, Bus, EndpointError, Refused, TransportError
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import scenario_from_dict
+from synform.scenario.schema import Scenario
+from synform.security.credentials import SecurityError, load_overlay, overlay_user
+from synform.security.diagnostics import diagnose_connect
 
 EXIT_RUNTIME = 1  # the run itself failed (a router unreachable, a process lost)
 

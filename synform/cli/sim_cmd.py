@@ -7,7 +7,6 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from sim_world.simulator import simulate
 from synform.cli.common import (
     config_errors,
     console,
@@ -16,8 +15,9 @@ from synform.cli.common import (
     run_dir_option,
     set_option,
 )
-from synform.cli.summary import links_table, summary_table
-from synform.runfolder import write_json, write_run
+from synform.observe.run_folder import write_json, write_run
+from synform.observe.summary import links_table, summary_table
+from synform.sim.simulator import simulate
 
 
 @click.command("sim")
@@ -73,7 +73,9 @@ def sim(
         write_run(out_dir, scn, metrics, result.ticks, result.samples, result.events)
         console.print(f"run folder: {out_dir}")
     if record_path is not None:
-        from synform.rerun_log import record_run  # rerun loads only when a recording is asked
+        from synform.observe.recording import (
+            record_run,  # rerun loads only when a recording is asked
+        )
 
         with _progress("record", quiet) as bar:
             task = bar.add_task(record_path.name, total=result.duration_s)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import click
 
-from agents.control.mpc import MpcController
-from agents.control.solver_cache import cache_dir
 from synform import assembly
+from synform.agents.control.mpc import MpcController
+from synform.agents.control.solver_cache import cache_dir
 from synform.cli.common import config_errors, console, load, set_option
-from synform.config import Scenario
+from synform.scenario.schema import Scenario
 
 
 def prebuild_solver(scn: Scenario) -> str | None:

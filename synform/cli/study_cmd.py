@@ -9,9 +9,9 @@ import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from sim_world.sync_study import MODES, VARIANTS, base_scenario, run_study
 from synform.cli.common import config_errors, console, fail, set_option
-from synform.runfolder import write_json
+from synform.observe.run_folder import write_json
+from synform.sim.sync_study import MODES, VARIANTS, base_scenario, run_study
 
 
 @click.group("study")

@@ -26,8 +26,7 @@ from typing import Any
 import click
 from rich.live import Live
 
-from synform import chaos, wire
-from synform.cli.chaos_run import ChaosRunner
+from synform import wire
 from synform.cli.common import (
     config_errors,
     console,
@@ -37,16 +36,19 @@ from synform.cli.common import (
     metrics_json_option,
     set_option,
 )
-from synform.cli.live_status import LiveStatus, runtime_table
 from synform.cli.monitor_cmd import has_display
 from synform.cli.runtime_common import EXIT_RUNTIME, login_refused
 from synform.cli.solver_cmd import prebuild_solver
-from synform.cli.summary import summary_table
-from synform.cli.supervisor import Child, Supervisor
-from synform.config import Scenario, resolve_scenario
-from synform.rerun_log import free_ports, web_url
-from synform.security import SecurityError, load_overlays, write_secrets
-from synform.transport import DEFAULT_ENDPOINT, Bus, TransportError, check_endpoint
+from synform.observe.live_status import LiveStatus, runtime_table
+from synform.observe.summary import summary_table
+from synform.observe.viewer import free_ports, web_url
+from synform.runtime.chaos_injector import ChaosRunner
+from synform.runtime.supervisor import Child, Supervisor
+from synform.runtime.transport import DEFAULT_ENDPOINT, Bus, TransportError, check_endpoint
+from synform.scenario.chaos_plan import ChaosError, ChaosPlan, load_plan
+from synform.scenario.loading import resolve_scenario
+from synform.scenario.schema import Scenario
+from synform.security.credentials import SecurityError, load_overlays, write_secrets
 
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 LOG_EVERY_S = 10.0  # status line period without a terminal
@@ -176,8 +178,8 @@ def up(
     plan = None
     if chaos_path is not None:
         try:
-            plan = chaos.load_plan(chaos_path, scn)
-        except chaos.ChaosError as exc:
+            plan = load_plan(chaos_path, scn)
+        except ChaosError as exc:
             fail(f"--chaos: {exc}")
     try:
         check_endpoint(endpoint)
@@ -270,7 +272,7 @@ def _supervise(
     quiet: bool,
     overlay: dict[str, Any] | None,
     viewer_url: str | None = None,
-    plan: chaos.ChaosPlan | None = None,
+    plan: ChaosPlan | None = None,
 ) -> int:
     """Watch the run to its end (logged in with ``overlay``'s credentials); the exit code."""
     failed = sup.unexpected_exit

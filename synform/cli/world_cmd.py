@@ -6,7 +6,6 @@ from pathlib import Path
 
 import click
 
-from sim_world.world_process import WorldProcess
 from synform.cli.common import config_errors, console, metrics_json_option, run_dir_option
 from synform.cli.runtime_common import (
     connect_option,
@@ -18,9 +17,10 @@ from synform.cli.runtime_common import (
     secrets_option,
     setup_logging,
 )
-from synform.cli.summary import summary_table
-from synform.realtime import die_with_parent, stop_on_signals, tune_process
-from synform.runfolder import write_json, write_run
+from synform.observe.run_folder import write_json, write_run
+from synform.observe.summary import summary_table
+from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
+from synform.runtime.world_process import WorldProcess
 
 
 @click.command("world")

@@ -1,0 +1,107 @@
+"""Run-time fault commands applied to a set of links: what the emulator's ``emulator/faults``
+queryable (and the sim shell) executes. Parsing lives in
+:mod:`synform.scenario.fault_commands`; a command that fails any check changes nothing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from synform.network_emulator.link_models import Link
+from synform.scenario.fault_commands import (
+    ClearFaults,
+    FaultCommand,
+    FaultCommandError,
+    ShowFaults,
+    compact,
+    compact_changes,
+    parse_fault_command,
+    setup_dict,
+)
+from synform.scenario.network import (
+    NetworkCfg,
+    bound_problem,
+    pattern_matches,
+)
+
+
+class FaultControl:
+    """The links of one emulator (or sim) and the commands that change them at run time.
+
+    ``execute`` is what the ``emulator/faults`` queryable calls: it never raises on bad
+    input and returns a JSON-ready reply with ``"ok"`` and a one-line ``"message"`` to log.
+    Each link switches in one assignment, so a concurrent ``transmit`` sees either the
+    old or the new configuration.
+    """
+
+    def __init__(self, links: Mapping[tuple[str, str], Link], network: NetworkCfg, period_s: float):
+        self.links = dict(links)
+        self.network = network
+        self.period_s = period_s
+
+    def execute(self, text: str, now_s: float | None = None) -> dict:
+        try:
+            return self.apply(parse_fault_command(text), now_s)
+        except FaultCommandError as exc:
+            return {"ok": False, "command": text, "message": f"refused: {exc}", "error": str(exc)}
+
+    def apply(self, cmd: FaultCommand, now_s: float | None = None) -> dict:
+        """Apply a parsed command to every link its pattern matches, or to none."""
+        matched = [
+            link for (s, r), link in self.links.items() if pattern_matches(cmd.pattern, s, r)
+        ]
+        if not matched:
+            names = ", ".join(link.name for link in self.links.values())
+            raise FaultCommandError(f"{cmd.pattern!r} matches no link ({names})")
+        names = [link.name for link in matched]
+        if isinstance(cmd, ShowFaults):
+            return {
+                "ok": True,
+                "command": "show",
+                "message": f"show {cmd.pattern}: {', '.join(names)}",
+                "bound_s": [self.network.dmin_s, self.network.dmax_s],
+                "links": {link.name: self.describe(link, now_s) for link in matched},
+            }
+        if isinstance(cmd, ClearFaults):
+            for link in matched:
+                link.set_overrides({})
+            return {
+                "ok": True,
+                "command": "clear",
+                "links": names,
+                "message": f"clear {cmd.pattern}: {', '.join(names)} back to the scenario",
+            }
+        planned = []
+        for link in matched:
+            merged = {**link.overrides, **cmd.changes}
+            for _, setup in link.setups(merged):
+                problem = bound_problem(setup, self.network, self.period_s, link.name)
+                if problem:
+                    raise FaultCommandError(problem)
+            planned.append((link, merged))
+        for link, merged in planned:
+            link.set_overrides(merged)
+        changed = compact_changes(cmd.changes)
+        return {
+            "ok": True,
+            "command": "set",
+            "links": names,
+            "set": {n: compact(n, v) for n, v in cmd.changes.items()},
+            "message": f"set {cmd.pattern} ({', '.join(names)}): {changed}",
+        }
+
+    def describe(self, link: Link, now_s: float | None = None) -> dict:
+        """One link's configuration (command syntax), schedule and counters."""
+        out: dict[str, Any] = {
+            "overrides": {n: compact(n, v) for n, v in link.overrides.items()},
+            "schedule": [{"from_s": start, **setup_dict(setup)} for start, setup in link.setups()],
+            "stats": link.stats.as_dict(),
+        }
+        if now_s is not None:
+            out["now"] = {"t_s": now_s, **setup_dict(link.setup_at(now_s))}
+        return out
+
+    def stats(self) -> dict[str, dict]:
+        """Per-link counters and delay histograms (what ``emulator/stats`` publishes)."""
+        return {link.name: link.stats.as_dict() for link in self.links.values()}

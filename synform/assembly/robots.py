@@ -1,0 +1,72 @@
+"""Scenario -> one robot's core objects: controller and delay parameters, agent spec, clock,
+initial pose.
+"""
+
+from __future__ import annotations
+
+import math
+
+from synform.agents.alg1_unified_control import AgentSpec
+from synform.agents.clock import ClockEvent, SkewedClock
+from synform.agents.control.io_linearization import IoLinearizationParams
+from synform.agents.control.mpc import MpcParams
+from synform.agents.delay import DelayParams
+from synform.scenario.schema import Scenario
+
+
+def mpc_params(scn: Scenario) -> MpcParams:
+    c = scn.controller
+    return MpcParams(
+        horizon=c.horizon,
+        period_s=scn.period_s,
+        d_m=c.d_m,
+        q=c.q,
+        r=c.r,
+        q_terminal=c.q_terminal,
+        v_max_mps=c.v_max_mps,
+        w_max_radps=c.w_max_radps,
+        a_v_max_mps2=c.a_v_max_mps2,
+        a_w_max_radps2=c.a_w_max_radps2,
+        solver=c.solver,
+        max_iter=c.max_iter,
+        codegen=c.codegen,
+    )
+
+
+def delay_params(scn: Scenario) -> DelayParams:
+    c = scn.controller
+    return DelayParams(
+        dmin_steps=scn.dmin_steps,
+        dmax_steps=scn.dmax_steps,
+        period_s=scn.period_s,
+        max_ahead_steps=max(c.horizon + c.extrapolation_steps, scn.dmax_steps),
+        max_drift_ppm=scn.sync.max_drift_ppm,
+    )
+
+
+def agent_spec(scn: Scenario, rid: str) -> AgentSpec:
+    r = scn.robots[rid]
+    ref = (r.reference.v_mps, r.reference.w_radps) if r.reference else (0.0, 0.0)
+    return AgentSpec(
+        robot_id=rid,
+        leader_id=r.leader,
+        rho_m=r.rho_m or 0.0,
+        phi_rad=r.phi_rad,
+        reference=ref,
+        controller=r.controller,
+        delay_mode=r.delay_mode,
+        mpc=mpc_params(scn),
+        io=IoLinearizationParams(k1=scn.controller.k1, k2=scn.controller.k2),
+        delay=delay_params(scn),
+    )
+
+
+def robot_clock(scn: Scenario, rid: str) -> SkewedClock:
+    c = scn.robots[rid].clock
+    events = tuple(ClockEvent(e.at_s, e.step_s, e.drift_ppm) for e in c.events)
+    return SkewedClock(c.offset_s, c.drift_ppm, events)
+
+
+def initial_pose(scn: Scenario, rid: str) -> tuple[float, float, float]:
+    p = scn.robots[rid].pose
+    return (p.x_m, p.y_m, math.radians(p.theta_deg))

@@ -1,0 +1,101 @@
+"""The Rerun viewer as a child process: a native window or a web viewer on loopback, started
+and stopped by ``synform monitor`` and ``synform up --monitor``.
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import time
+import urllib.parse
+from pathlib import Path
+
+import rerun_cli
+
+from synform.runtime.realtime import parent_death_signal
+
+VIEWER_BIN = Path(rerun_cli.__file__).parent / "rerun"  # the binary, not the Python wrapper
+
+
+VIEWER_READY_S = 15.0
+
+
+LOOPBACK = "127.0.0.1"
+
+
+def grpc_url(port: int) -> str:
+    return f"rerun+http://{LOOPBACK}:{port}/proxy"
+
+
+def web_url(web_port: int, grpc_port: int) -> str:
+    return f"http://{LOOPBACK}:{web_port}/?url=" + urllib.parse.quote(grpc_url(grpc_port), safe="")
+
+
+def _wait_listening(proc: subprocess.Popen, port: int) -> None:
+    deadline = time.monotonic() + VIEWER_READY_S
+    while True:
+        with socket.socket() as sock:
+            if sock.connect_ex((LOOPBACK, port)) == 0:
+                return
+        if proc.poll() is not None:
+            raise ViewerError(f"the Rerun viewer exited with code {proc.returncode}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            proc.wait()
+            raise ViewerError(f"the Rerun viewer did not listen on port {port} within "
+                              f"{VIEWER_READY_S:g} s")  # fmt: skip
+        time.sleep(0.05)
+
+
+class ViewerError(RuntimeError):
+    """A viewer that could not be started (one line)."""
+
+
+def serve_web(grpc_port: int, web_port: int, log_path: Path | None = None) -> subprocess.Popen:
+    """Start Rerun's web-viewer server on loopback only (``--bind``: ``rr.serve_grpc`` would
+    listen on every interface); returns once its gRPC port accepts connections.
+
+    It runs in a session of its own (a stop signal to the caller's group must not take it
+    away before the caller's last flush) and gets SIGTERM when the caller dies.
+    """
+    args = [str(VIEWER_BIN), "--serve-web", "--bind", LOOPBACK, "--port", str(grpc_port),
+            "--web-viewer-port", str(web_port), "--server-memory-limit", "25%"]  # fmt: skip
+    return _start(args, grpc_port, log_path, detach=True, tied=True)
+
+
+def spawn_native(grpc_port: int, log_path: Path | None = None) -> subprocess.Popen:
+    """Open the native viewer listening on loopback; it is the user's window, so it is
+    detached (own session) and outlives the caller."""
+    args = [str(VIEWER_BIN), "--bind", LOOPBACK, "--port", str(grpc_port),
+            "--expect-data-soon", "--memory-limit", "25%"]  # fmt: skip
+    return _start(args, grpc_port, log_path, detach=True, tied=False)
+
+
+def _start(
+    args: list[str], port: int, log_path: Path | None, detach: bool, tied: bool
+) -> subprocess.Popen:
+    out = log_path.open("ab") if log_path is not None else subprocess.DEVNULL
+    try:
+        proc = subprocess.Popen(
+            args, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+            start_new_session=detach, preexec_fn=parent_death_signal if tied else None,
+        )  # fmt: skip
+    except OSError as exc:
+        raise ViewerError(f"cannot start the Rerun viewer {VIEWER_BIN}: {exc}") from None
+    finally:
+        if log_path is not None:
+            out.close()  # type: ignore[union-attr]
+    _wait_listening(proc, port)
+    return proc
+
+
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct loopback TCP ports free right now (for a viewer to listen on)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for sock in socks:
+            sock.bind((LOOPBACK, 0))
+        return [sock.getsockname()[1] for sock in socks]
+    finally:
+        for sock in socks:
+            sock.close()

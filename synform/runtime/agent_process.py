@@ -1,0 +1,296 @@
+"""The agent process: one robot, paced by its own skewed clock, around the pure core.
+
+Its true time ``T`` is its own monotonic clock, zero when the world first shows itself (the
+world publishes every robot's pose at its T = 0; a pose query that succeeds first also
+counts): its power-on as far as the run is concerned, so robots start within a
+millisecond of each other, as in the sim shell, and clock events' ``at_s`` count from it. Its
+oscillator ``mono(T)`` and wall clock ``local(T)`` come from ``agents.clock.SkewedClock``:
+it samples when its wall clock crosses a multiple of δ (``first_tick_mono``), then every δ
+of its *oscillator*, so drift changes its real period. It never reads another process's
+clock or Zenoh's timestamps; other robots' time reaches it only as ``seq`` and ``stime``.
+
+Each sampling instant: fresh pose (a query answered by the world) -> the messages that
+arrived since the previous instant -> ``UnifiedAgent.tick`` -> command to the world,
+predicted trajectory to ``tx/<self>``, telemetry. Zenoh callbacks only validate and
+enqueue (bounded inbox); the loop decides. Until a pose arrives it holds still (it has
+sent no command, so the world keeps it at rest); a pose that does not come in time later
+skips that instant's core tick and leaves the previous command applied -- for up to
+``BLIND_TICKS`` instants in a row; after that (the world is gone or unreachable) it sends
+the safe stop (decelerate within bounds) until poses return. Either way the leader source
+still takes its messages every instant (``UnifiedAgent.tick_without_pose``), so its buffer
+stays aligned through an outage of the world or the router.
+
+Live clock faults (``control/clock/<self>``, from ``synform up --chaos``) become a clock
+event at the next instant's true time: a wall-clock step changes only ``local`` (stime),
+a drift change only the oscillator's rate from then on; the loop stays on its oscillator.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import threading
+import time
+from collections import deque
+
+from synform import assembly, wire
+from synform.agents.alg1_unified_control import TickResult, UnifiedAgent
+from synform.agents.clock import ClockEvent, SkewedClock, first_tick_mono
+from synform.agents.delay import LeaderEstimate
+from synform.messages import CommandMsg, Received, Telemetry
+from synform.runtime.drop_log import DropLog
+from synform.runtime.realtime import sleep_until, usage
+from synform.runtime.transport import Bus
+from synform.scenario.schema import Scenario
+
+log = logging.getLogger("synform.agent")
+INBOX_MAX = 1024  # messages between two instants; far above one leader's rate
+POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
+# Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
+# thread (~70 µs here, a tenth of a tick's Python time).
+USAGE_EVERY_REPORTS = 10
+BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
+CLOCK_FAULTS_MAX = 16  # pending live clock faults (a flood cannot grow memory)
+
+
+def _finite_or_none(v: float | None) -> float | None:
+    return v if v is not None and math.isfinite(v) else None
+
+
+def new_epoch() -> int:
+    """A run identity that differs across restarts: this host's wall clock in µs."""
+    return time.time_ns() // 1000
+
+
+class AgentProcess:
+    def __init__(
+        self, bus: Bus, scn: Scenario, rid: str, clock: SkewedClock, epoch: int | None = None
+    ) -> None:
+        self.bus = bus
+        self.scn = scn
+        self.rid = rid
+        self.clock = clock
+        self.period_s = scn.period_s
+        self.core = UnifiedAgent(
+            assembly.agent_spec(scn, rid),
+            epoch=new_epoch() if epoch is None else epoch,
+            timer=time.perf_counter,
+        )
+        self.drops = DropLog(logging.getLogger(f"synform.agent.{rid}"))
+        self._inbox: deque[Received] = deque()
+        self._t0: float | None = None  # monotonic time of this agent's T = 0
+        self.deadline_misses = 0
+        self.skipped_ticks = 0
+        self._reports = 0
+        self._usage = usage()
+        self._blind = 0  # instants in a row without a pose
+        self._clock_faults: deque[tuple[float, float | None]] = deque()
+        fleet = scn.fleet
+        self._pose_timeout_s = min(0.02, self.period_s / 2)
+        self._pose = bus.querier(wire.key_pose(fleet, rid), self._pose_timeout_s)
+        self._cmd = bus.publisher(wire.key_cmd(fleet, rid))
+        self._tx = bus.publisher(wire.key_tx(fleet, rid))
+        self._telemetry = bus.publisher(wire.key_telemetry(fleet, rid), express=False)
+        self._started = threading.Event()
+        self._start_lock = threading.Lock()
+        bus.subscribe(f"{wire.key_prefix(fleet)}/rx/{rid}/*", self._on_rx)
+        # Only the start needs the world's pose publications: undeclared once started.
+        self._pose_sub = bus.subscribe(wire.key_pose(fleet, rid), self._on_pose_published)
+        bus.subscribe(wire.key_clock_control(fleet, rid), self._on_clock_fault)
+        bus.token(wire.key_alive(fleet, f"agent/{rid}"))
+
+    # -- inbox (Zenoh thread) ----------------------------------------------------------------
+
+    def _on_rx(self, key: str, payload: bytes) -> None:
+        t0 = self._t0
+        if t0 is None:
+            self.drops.drop("rx_before_start")
+            return
+        recv_local_s = self.clock.local(time.monotonic() - t0)
+        msg = self.drops.decoded(
+            key, payload, wire.decode_state, lambda m: m.sender, "decode_errors", "rx_wrong_sender"
+        )
+        if msg is None:
+            return
+        if len(self._inbox) >= INBOX_MAX:
+            self.drops.drop("inbox_full")
+            return
+        self._inbox.append(Received(msg, recv_local_s))
+
+    def _on_clock_fault(self, key: str, payload: bytes) -> None:
+        try:
+            robot, step_s, drift_ppm = wire.decode_clock_fault(payload)
+        except wire.WireError as exc:
+            self.drops.drop("clock_fault_malformed", f"{key}: {exc}")
+            return
+        if robot != self.rid:
+            self.drops.drop("clock_fault_wrong_robot", f"{robot!r} on {key}")
+            return
+        if len(self._clock_faults) >= CLOCK_FAULTS_MAX:
+            self.drops.drop("clock_fault_full")
+            return
+        self._clock_faults.append((step_s, drift_ppm))
+
+    def _apply_clock_faults(self, true_s: float) -> None:
+        """Pending live clock faults become events at ``true_s`` (the loop's thread only)."""
+        while self._clock_faults:
+            step_s, drift_ppm = self._clock_faults.popleft()
+            c = self.clock
+            self.clock = SkewedClock(
+                c.offset_s, c.drift_ppm, (*c.events, ClockEvent(true_s, step_s, drift_ppm))
+            )
+            log.warning("%s: clock fault at %.3f s: step %+g s, drift %s ppm",
+                        self.rid, true_s, step_s, drift_ppm)  # fmt: skip
+
+    def _drain(self) -> list[Received]:
+        return [self._inbox.popleft() for _ in range(len(self._inbox))]
+
+    # -- poses -----------------------------------------------------------------------------
+
+    def _fetch_pose(self) -> tuple[float, float, float] | None:
+        for key, payload in self._pose.get():
+            try:
+                p = wire.decode_pose(payload)
+            except wire.WireError as exc:
+                self.drops.drop("pose_malformed", f"{key}: {exc}")
+                continue
+            if p.robot == self.rid:
+                return (p.x_m, p.y_m, p.theta_rad)
+            self.drops.drop("pose_wrong_robot", key)
+        return None
+
+    def _start(self, at_mono_s: float) -> None:
+        """T = 0: the first sign of the world (the first of its pose publications or a
+        pose reply; whichever comes first)."""
+        with self._start_lock:
+            if self._t0 is None:
+                self._t0 = at_mono_s
+                self._started.set()
+
+    def _on_pose_published(self, key: str, payload: bytes) -> None:
+        if self._t0 is None:
+            now = time.monotonic()
+            try:
+                ok = wire.decode_pose(payload).robot == self.rid
+            except wire.WireError:
+                ok = False
+            if ok:
+                self._start(now)
+
+    def _wait_first_pose(self, stop: threading.Event) -> bool:
+        log.info("%s: waiting for the world", self.rid)
+        while not stop.is_set():
+            q0 = time.monotonic()
+            if self._fetch_pose() is not None:
+                self._start(q0)
+            if self._started.wait(POSE_POLL_S):
+                return True
+        return False
+
+    # -- the loop ---------------------------------------------------------------------------
+
+    def _true_s(self) -> float:
+        assert self._t0 is not None
+        return time.monotonic() - self._t0
+
+    def _instant_s(self, mono0: float, step: int) -> float:
+        """Own true time of sampling instant ``step``."""
+        return self.clock.true_at_mono(mono0 + step * self.period_s)
+
+    def run(self, stop: threading.Event) -> None:
+        if not self._wait_first_pose(stop):
+            return
+        self._pose_sub.undeclare()
+        assert self._t0 is not None
+        mono0 = first_tick_mono(self.clock, self.period_s, 0.0)
+        log.info("%s: running (epoch %d)", self.rid, self.core.epoch)
+        step = 0
+        while not stop.is_set():
+            if self._clock_faults:
+                self._apply_clock_faults(self._true_s())
+            due_s = self._instant_s(mono0, step)
+            # No spinning: a hundred agents share two cores (tens of µs later, for no CPU).
+            woke_s = sleep_until(self._t0 + due_s, spin_s=0.0) - self._t0
+            self._tick(step, woke_s, woke_s - due_s)
+            done_s = self._true_s()
+            if done_s > self._instant_s(mono0, step + 1):
+                self.deadline_misses += 1
+            step += 1
+            while self._instant_s(mono0, step + 1) <= done_s:  # a whole period behind
+                step += 1
+                self.skipped_ticks += 1
+
+    def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
+        local_s = self.clock.local(woke_s)
+        q0 = time.monotonic()
+        pose = self._fetch_pose()
+        rtt_ms = 1e3 * (time.monotonic() - q0)
+        if pose is None:
+            self.drops.drop("pose_timeouts")
+            self._blind += 1
+            brake = self._blind > BLIND_TICKS  # no world for a while: stop safely, blind
+            est = self.core.tick_without_pose(step, local_s, self._drain(), brake)
+            if brake:
+                v, w = self.core.velocity
+                self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
+            self._report(step, local_s, jitter_s, woke_s, None, None, est)
+            return
+        self._blind = 0
+        res = self.core.tick(step, local_s, pose, self._drain())
+        cmd = CommandMsg(self.rid, self.core.epoch, step, *res.command)
+        self._cmd.put(wire.encode_cmd(cmd))
+        self._tx.put(wire.encode_state(res.message))
+        self._report(step, local_s, jitter_s, woke_s, rtt_ms, res)
+
+    def _blind_command(self) -> tuple[float, float]:
+        return self.core.velocity if self._blind > BLIND_TICKS else (0.0, 0.0)
+
+    def _report(
+        self,
+        step: int,
+        local_s: float,
+        jitter_s: float,
+        woke_s: float,
+        rtt_ms: float | None,
+        res: TickResult | None,
+        blind_est: LeaderEstimate | None = None,
+    ) -> None:
+        """Telemetry of one instant; ``res`` is None when there was no pose (then
+        ``blind_est`` is the leader source's estimate of that instant)."""
+        est = res.estimate if res is not None else blind_est
+        counters = {
+            **self.core.counters,
+            "decode_errors": 0,
+            **self.drops.counts,
+            "solver_failures": self.core.solver_failures,
+        }
+        if self._reports % USAGE_EVERY_REPORTS == 0:
+            self._usage = usage()
+        self._reports += 1
+        cpu_s, rss_mb = self._usage
+        tel = Telemetry(
+            robot=self.rid,
+            epoch=self.core.epoch,
+            step=step,
+            pid=os.getpid(),
+            t_local_s=local_s,
+            action=res.action if res is not None else "no_pose",
+            status=str(est.status) if est is not None else "",
+            error=res.error if res is not None else None,
+            command=res.command if res is not None else self._blind_command(),
+            seq_used=est.seq if est is not None else None,
+            ahead_steps=est.ahead_steps if est is not None else None,
+            idx=est.idx if est is not None else None,
+            syn_point=bool(est is not None and est.syn_point),
+            solve_ms=_finite_or_none(res.solve_ms if res is not None else None),
+            jitter_ms=1e3 * jitter_s,
+            pose_rtt_ms=rtt_ms,
+            tick_ms=1e3 * (self._true_s() - woke_s),
+            deadline_misses=self.deadline_misses,
+            skipped_ticks=self.skipped_ticks,
+            counters=dict(counters),
+            cpu_s=cpu_s,
+            rss_mb=rss_mb,
+        )
+        self._telemetry.put(wire.encode_telemetry(tel))

@@ -1,0 +1,142 @@
+"""Child processes of ``synform up``: spawn, watch, stop -- and never leave one behind.
+
+Each child is a fresh interpreter (``python -m synform.cli.main ...``: spawned, never a
+fork of a process with a Zenoh session), in a session and process group of its own, so a
+Ctrl-C in the terminal reaches only ``up``, which then stops them in order: SIGTERM to
+each group, SIGKILL after a grace period. Children also ask the kernel for SIGTERM if
+``up`` itself dies (``synform.realtime.die_with_parent``). Output goes to one log file per
+child; the tail of a dead child's log is shown with its name.
+
+For ``--chaos``, :meth:`Supervisor.kill` SIGKILLs a child on purpose (its exit is expected)
+and :meth:`Supervisor.respawn_later` asks for it to be started again with the same arguments
+(appending to its log) by :meth:`Supervisor.service`, on the main thread: the kernel's
+parent-death signal fires when the *thread* that started a child ends.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import queue
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from synform.runtime.realtime import PARENT_ENV
+
+STOP_GRACE_S = 5.0
+
+
+@dataclass
+class Child:
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+    args: list[str]
+    stopping: bool = False  # we asked it to stop: its exit is expected
+    chaos_killed: bool = False  # SIGKILLed on purpose by a chaos fault
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self.popen.poll()
+
+    def describe_exit(self) -> str:
+        rc = self.popen.returncode
+        if rc is None:
+            return "is running"
+        if rc < 0:
+            return f"was killed by {signal.Signals(-rc).name}"
+        return f"exited with code {rc}"
+
+    def log_tail(self, lines: int = 8) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(text[-lines:])
+
+
+class Supervisor:
+    def __init__(self, logs_dir: Path) -> None:
+        self.logs_dir = logs_dir
+        self.children: dict[str, Child] = {}
+        self.first_failure: Child | None = None  # the first child found ended on its own
+        self._respawns: queue.SimpleQueue[str] = queue.SimpleQueue()
+
+    def spawn(self, name: str, args: list[str], append: bool = False) -> Child:
+        self.logs_dir.mkdir(parents=True, exist_ok=True)
+        log_path = self.logs_dir / f"{name}.log"
+        env = {**os.environ, PARENT_ENV: str(os.getpid())}
+        with log_path.open("ab" if append else "wb") as log:
+            popen = subprocess.Popen(
+                [sys.executable, "-m", "synform.cli.main", *args],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+            )
+        child = Child(name, popen, log_path, args)
+        self.children[name] = child
+        return child
+
+    def kill(self, name: str) -> None:
+        """SIGKILL ``name`` on purpose (a chaos fault) and reap it."""
+        c = self.children[name]
+        c.stopping = c.chaos_killed = True
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(c.pid, signal.SIGKILL)
+        c.popen.wait()
+
+    def respawn_later(self, name: str) -> None:
+        """Have the next :meth:`service` start ``name`` again (any thread may ask)."""
+        self._respawns.put(name)
+
+    def service(self) -> None:
+        """Start what :meth:`respawn_later` asked for (call from the main thread)."""
+        while not self._respawns.empty():
+            name = self._respawns.get()
+            self.spawn(name, self.children[name].args, append=True)
+
+    def pids(self) -> dict[str, int]:
+        return {name: c.pid for name, c in self.children.items()}
+
+    def unexpected_exit(self) -> Child | None:
+        """A child that ended without being asked to (the first one found, remembered)."""
+        if self.first_failure is None:
+            for c in self.children.values():
+                if not c.stopping and c.returncode is not None:
+                    self.first_failure = c
+                    break
+        return self.first_failure
+
+    def stop(self, names: list[str], grace_s: float = STOP_GRACE_S) -> None:
+        """SIGTERM ``names`` (in that order), wait, SIGKILL what is left; reap all."""
+        group = [self.children[n] for n in names if n in self.children]
+        for c in group:
+            c.stopping = True
+            if c.returncode is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(c.pid, signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for c in group:
+            try:
+                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(c.pid, signal.SIGKILL)
+                c.popen.wait()
+
+    def stop_all(self) -> None:
+        """Agents first, then the world, the emulator (the router) last."""
+        order = [n for n in self.children if n not in ("world", "emulator")]
+        self.stop(order)
+        self.stop(["world"])
+        self.stop(["emulator"])

@@ -1,0 +1,299 @@
+"""The one module that speaks Zenoh: sessions, publishers, subscribers, queries, liveliness.
+
+Everything else in synform sees plain Python: key expressions are ``str``, payloads are
+``bytes``, callbacks are ``(key, payload) -> None``. Endpoints are explicit and multicast
+scouting is off everywhere (containers and most networks carry no multicast); the router
+opens with ``scouting.delay: 0`` (without it opening takes 0.5 s instead of a few ms,
+docs/architecture.md, "Zenoh"). Zenoh's own timestamps are never exposed: skewed time
+travels in payloads.
+
+Callbacks run on Zenoh's threads: keep them short (decode, enqueue, return).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import re
+import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from synform.security.credentials import merge_config
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+# tcp/<host>:<port>, udp/..., quic/..., tls/... ; host may be a bracketed IPv6 address.
+_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+
+CLIENT_OPEN_TIMEOUT_MS = 2000
+Callback = Callable[[str, bytes], None]
+Refused = Callable[[str], str | None]  # endpoint -> why its router refused us, or None
+QueryHandler = Callable[[str, str], list[tuple[str, bytes]]]  # (key, parameters) -> replies
+RequestHandler = Callable[[bytes], bytes]  # request payload -> the one reply
+AliveCallback = Callable[[str, bool], None]  # (token key, alive?)
+
+_log_ready = False
+
+
+class TransportError(RuntimeError):
+    """A session that cannot be opened or an endpoint that cannot be used (one line)."""
+
+
+class EndpointError(TransportError):
+    """An endpoint that is not of the form ``<proto>/<host>:<port>`` (a usage error)."""
+
+
+class LoginRefused(TransportError):
+    """A router answered and refused this session (credentials): retrying cannot help."""
+
+
+def check_endpoint(endpoint: str) -> str:
+    m = _ENDPOINT.match(endpoint)
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise EndpointError(
+            f"endpoint {endpoint!r}: expected <proto>/<host>:<port>, e.g. {DEFAULT_ENDPOINT}"
+        )
+    return endpoint
+
+
+def _scouting(router: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
+    if router:
+        out["delay"] = 0
+    return out
+
+
+# Payloads are plain bytes, never shared-memory buffers: with shared memory on, every
+# session runs a watchdog thread costing ~1 ms of CPU a second (0.1 % of a core per
+# process, a tenth of a core for a hundred robots).
+_NO_SHM = {"shared_memory": {"enabled": False}}
+
+
+def router_config(listen: list[str]) -> dict[str, Any]:
+    return {
+        "mode": "router",
+        "listen": {"endpoints": [check_endpoint(e) for e in listen]},
+        "scouting": _scouting(router=True),
+        "transport": dict(_NO_SHM),
+    }
+
+
+def client_config(connect: list[str]) -> dict[str, Any]:
+    return {
+        "mode": "client",
+        "connect": {"endpoints": [check_endpoint(e) for e in connect]},
+        "scouting": _scouting(router=False),
+        # A router answers its handshake in ms; a port held by something else must not
+        # stall each connection attempt for Zenoh's default 10 s.
+        "transport": {"unicast": {"open_timeout": CLIENT_OPEN_TIMEOUT_MS}, **_NO_SHM},
+    }
+
+
+def _init_log() -> None:
+    global _log_ready
+    if not _log_ready:
+        # A refused handshake is logged by Zenoh as a multi-line ERROR per attempt; our
+        # own one-line diagnosis (``Bus.client``'s ``refused``) replaces it.
+        zenoh.init_log_from_env_or("error,zenoh_transport::unicast::establishment=off")
+        _log_ready = True
+
+
+def _reason(exc: Exception) -> str:
+    """Zenoh's error text without its source location."""
+    text = (str(exc).splitlines() or ["unable to connect"])[0]
+    return text.split(" at /")[0].rstrip(". !") or "unable to connect"
+
+
+def _payload(sample: Any) -> bytes:
+    return sample.payload.to_bytes()
+
+
+class Querier:
+    """A pre-declared query on one key: ``get()`` returns ``[(key, payload), ...]``."""
+
+    def __init__(self, querier: Any) -> None:
+        self._q = querier
+
+    def get(self, parameters: str = "") -> list[tuple[str, bytes]]:
+        out = []
+        for reply in self._q.get(parameters=parameters or None):
+            ok = reply.ok
+            if ok is not None:
+                out.append((str(ok.key_expr), _payload(ok)))
+        return out
+
+
+class Publisher:
+    def __init__(self, pub: Any) -> None:
+        self._pub = pub
+
+    def put(self, payload: bytes) -> None:
+        self._pub.put(payload)
+
+
+class Subscription:
+    """A declared subscriber; :meth:`undeclare` ends it before the session closes."""
+
+    def __init__(self, bus: Bus, sub: Any) -> None:
+        self._bus = bus
+        self._sub = sub
+
+    def undeclare(self) -> None:
+        """Stop receiving (not from inside this subscription's own callback)."""
+        if self._sub in self._bus._declared:
+            self._bus._declared.remove(self._sub)
+            with contextlib.suppress(zenoh.ZError):
+                self._sub.undeclare()
+
+
+class Bus:
+    """One Zenoh session and everything declared on it (undeclared again by :meth:`close`)."""
+
+    def __init__(self, session: Any) -> None:
+        self._s = session
+        self._declared: list[Any] = []
+
+    # -- opening ----------------------------------------------------------------------------
+
+    @classmethod
+    def router(cls, listen: list[str], overlay: dict[str, Any] | None = None) -> Bus:
+        """A router session listening on ``listen`` (the emulator is the fleet's router);
+        ``overlay`` is merged into its config (credentials and access control)."""
+        _init_log()
+        cfg = json.dumps(merge_config(router_config(listen), overlay or {}))
+        try:
+            return cls(zenoh.open(zenoh.Config.from_json5(cfg)))
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot listen on {', '.join(listen)}: {_reason(exc)}") from None
+
+    @classmethod
+    def client(
+        cls,
+        connect: list[str],
+        timeout_s: float = 30.0,
+        give_up: Callable[[], bool] = lambda: False,
+        overlay: dict[str, Any] | None = None,
+        refused: Refused | None = None,
+    ) -> Bus:
+        """A client session; retries until the router answers, ``timeout_s`` passes or
+        ``give_up()`` says so. ``overlay`` is merged into the config (credentials).
+
+        Zenoh reports a refused login exactly like an absent router ("Unable to connect"),
+        so after an attempt that failed at once (a handshake that got no answer takes the
+        open timeout) ``refused(endpoint)`` may tell that a router answered and refused
+        us; two such attempts in a row (one could meet a router still starting) end the
+        retry with :class:`LoginRefused`."""
+        _init_log()
+        cfg = json.dumps(merge_config(client_config(connect), overlay or {}))
+        deadline = time.monotonic() + timeout_s
+        refusals = 0
+        while True:
+            started = time.monotonic()
+            try:
+                return cls(zenoh.open(zenoh.Config.from_json5(cfg)))
+            except zenoh.ZError as exc:
+                quick = time.monotonic() - started < CLIENT_OPEN_TIMEOUT_MS / 2000
+                why = [refused(e) for e in connect] if refused is not None and quick else []
+                refusals = refusals + 1 if why and all(why) else 0
+                if refusals >= 2:
+                    raise LoginRefused(str(why[0])) from None
+                if time.monotonic() >= deadline or give_up():
+                    raise TransportError(
+                        f"cannot reach a router at {', '.join(connect)} within {timeout_s:g} s "
+                        f"({_reason(exc)})"
+                    ) from None
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        for d in reversed(self._declared):
+            # Already gone with a broken session: nothing left to clean up.
+            with contextlib.suppress(zenoh.ZError):
+                d.undeclare()
+        self._declared.clear()
+        self._s.close()
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _keep(self, obj: Any) -> Any:
+        self._declared.append(obj)
+        return obj
+
+    # -- pub/sub ----------------------------------------------------------------------------
+
+    def publisher(self, key: str, express: bool = True, droppable: bool = False) -> Publisher:
+        """``express`` sends each put at once instead of batching (lower latency).
+
+        Control traffic blocks briefly when Zenoh's queue is congested instead of being
+        dropped (Zenoh's default for puts): losing a message is the emulator's decision,
+        never the transport's. ``droppable`` is for monitor-only traffic.
+        """
+        cc = zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
+        return Publisher(
+            self._keep(self._s.declare_publisher(key, express=express, congestion_control=cc))
+        )
+
+    def subscribe(self, key: str, callback: Callback) -> Subscription:
+        def on_sample(sample: Any) -> None:
+            callback(str(sample.key_expr), _payload(sample))
+
+        return Subscription(self, self._keep(self._s.declare_subscriber(key, on_sample)))
+
+    # -- queries ----------------------------------------------------------------------------
+
+    def queryable(self, key: str, handler: QueryHandler) -> None:
+        """Serve ``key``: ``handler(query key, parameters)`` returns the replies to send.
+
+        Replies carry the replier's concrete key (otherwise consolidation
+        merges replies from different processes).
+        """
+
+        def on_query(query: Any) -> None:
+            for rkey, payload in handler(str(query.key_expr), str(query.parameters)):
+                query.reply(rkey, payload, express=True)
+
+        self._keep(self._s.declare_queryable(key, on_query))
+
+    def responder(self, key: str, handler: RequestHandler) -> None:
+        """Serve requests on the concrete ``key``: ``handler(query payload)`` (``b""`` when
+        the query carries none) returns the one reply, sent on ``key``."""
+
+        def on_query(query: Any) -> None:
+            p = query.payload
+            query.reply(key, handler(b"" if p is None else p.to_bytes()), express=True)
+
+        self._keep(self._s.declare_queryable(key, on_query))
+
+    def querier(self, key: str, timeout_s: float) -> Querier:
+        """Queries sent at once (``express``): they sit on a control loop's critical path."""
+        return Querier(self._keep(self._s.declare_querier(key, timeout=timeout_s, express=True)))
+
+    def get(
+        self, selector: str, timeout_s: float, payload: bytes | None = None
+    ) -> list[tuple[str, bytes]]:
+        """Replies to one query (``payload``: the request a :meth:`responder` gets)."""
+        out = []
+        for reply in self._s.get(selector, timeout=timeout_s, payload=payload):
+            ok = reply.ok
+            if ok is not None:
+                out.append((str(ok.key_expr), _payload(ok)))
+        return out
+
+    # -- liveliness -------------------------------------------------------------------------
+
+    def token(self, key: str) -> None:
+        """Declare this process alive on ``key`` until the session closes (or it dies)."""
+        self._keep(self._s.liveliness().declare_token(key))
+
+    def watch_alive(self, key: str, callback: AliveCallback) -> None:
+        """``callback(token key, alive)`` for tokens matching ``key``, current ones first."""
+
+        def on_sample(sample: Any) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        self._keep(self._s.liveliness().declare_subscriber(key, on_sample, history=True))

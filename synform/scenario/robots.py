@@ -1,0 +1,76 @@
+"""The per-robot and controller tables of a scenario: pose, leader and slot (eq. 5), clock,
+controller (Fig. 5 weights and bounds), delay mode, and the sync mode's clock knowledge.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import (
+    Field,
+)
+
+from synform.scenario.fields import Finite, NonNeg, Positive, _Strict
+
+
+class ClockEventCfg(_Strict):
+    at_s: NonNeg  # true time of the event
+    step_s: Annotated[float, Field(ge=-1e6, le=1e6)] = 0.0  # wall-clock step
+    drift_ppm: Annotated[float, Field(ge=-1e5, le=1e5)] | None = None  # new drift
+
+
+class ClockCfg(_Strict):
+    offset_s: Annotated[float, Field(ge=-1e6, le=1e6)] = 0.0
+    drift_ppm: Annotated[float, Field(ge=-1e5, le=1e5)] = 0.0
+    events: tuple[ClockEventCfg, ...] = ()
+
+
+class PoseCfg(_Strict):
+    x_m: Finite = 0.0
+    y_m: Finite = 0.0
+    theta_deg: Finite = 0.0
+
+
+class ReferenceCfg(_Strict):
+    v_mps: Finite  # v_r of Alg. 1
+    w_radps: Finite  # ω_r of Alg. 1
+
+
+class RobotCfg(_Strict):
+    pose: PoseCfg = PoseCfg()
+    leader: str | None = None  # None: the root, which tracks its virtual leader (Alg. 1)
+    rho_m: Positive | None = None  # ρ_d
+    phi_deg: Annotated[float, Field(ge=-180.0, le=180.0)] | None = None  # φ_d
+    reference: ReferenceCfg | None = None  # root only
+    controller: Literal["mpc", "io_linearization"] = "mpc"
+    delay_mode: Literal["none", "naive", "buffer", "syn_point", "envelope"] = "syn_point"
+    clock: ClockCfg = ClockCfg()
+
+    @property
+    def phi_rad(self) -> float:
+        return math.radians(self.phi_deg or 0.0)
+
+
+class ControllerCfg(_Strict):
+    horizon: Annotated[int, Field(ge=1, le=100)] = 10  # N
+    extrapolation_steps: Annotated[int, Field(ge=0, le=100)] = 0  # beyond the horizon
+    d_m: Positive = 0.2
+    q: tuple[NonNeg, NonNeg, NonNeg] = (0.8, 0.8, 0.4)
+    r: tuple[NonNeg, NonNeg] = (0.2, 0.2)
+    q_terminal: tuple[NonNeg, NonNeg, NonNeg] = (1.0, 1.0, 1.0)
+    v_max_mps: Positive = 2.0
+    w_max_radps: Positive = 2.0
+    a_v_max_mps2: Positive = 5.0
+    a_w_max_radps2: Positive = 5.0
+    solver: Literal["sqp", "ipopt"] = "sqp"
+    max_iter: Annotated[int, Field(ge=1, le=1000)] = 25
+    codegen: bool = True  # sqp: compile the solver once into the shared cache
+    k1: Finite = 1.0  # eq. 31 gains (io_linearization)
+    k2: Finite = 1.0
+
+
+class SyncCfg(_Strict):
+    """Declared clock knowledge for the ``envelope`` mode (docs/sync.md)."""
+
+    max_drift_ppm: Annotated[float, Field(ge=0.0, le=1e4)] = 200.0  # |rate_rx/rate_tx − 1|

@@ -1,0 +1,3 @@
+"""Per-process credentials and the router's default-deny access control, generated from a
+scenario (``docs/deployment.md``).
+"""

@@ -1,0 +1,1 @@
+"""Tools around the system: benchmarks, deployment files, generated formations."""

@@ -1,0 +1,176 @@
+"""``synform bench emulator``: how precisely and how fast the emulator delivers.
+
+Two measurements per rate:
+
+* ``scheduler``: :class:`network_emulator.scheduler.DeliveryScheduler` alone in this
+  process, fed at the rate with a constant delay; its delivery error (actual minus
+  intended time, taken just before ``deliver``) -- the floor of what the router can do.
+* ``router``: a real ``synform emulator`` process on loopback with one link
+  ``leader -> f1`` of constant delay. This process publishes ``tx/leader`` at the rate
+  (each payload carries its send time) and subscribes ``rx/f1/leader``. Reported:
+  ``delivery_error_ms`` -- the emulator's own (its publish time minus the message's
+  arrival at the router plus the delay, from ``emulator/stats``); ``end_to_end_error_ms``
+  -- arrival here minus (send time + delay), which adds both loopback hops; and the
+  rates sent and received.
+
+Both processes read the same ``CLOCK_MONOTONIC``. The machine is shared: numbers vary.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from synform import wire
+from synform.cli.runtime_common import fetch_scenario
+from synform.runtime.delivery_scheduler import DeliveryScheduler
+from synform.runtime.realtime import sleep_until, tune_process
+from synform.runtime.transport import Bus
+from synform.tools.bench.stats import summary_ms
+
+PAYLOAD_BYTES = 200  # about a state message with a short trajectory
+SEND_TICK_S = 0.001  # the sender wakes every ms and sends what is due
+_HEAD = struct.Struct("<Qd")  # seq, send time (monotonic s)
+
+SCENARIO = """
+name = "bench_emulator"
+[network]
+dmin_s = {delay_s!r}
+dmax_s = {delay_s!r}
+delay = {{ dist = "constant", delay_s = {delay_s!r} }}
+[robots.leader]
+reference = {{ v_mps = 1.0, w_radps = 0.0 }}
+[robots.f1]
+leader = "leader"
+rho_m = 1.0
+phi_deg = 0.0
+"""
+
+
+def _free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _paced(rate_hz: float, duration_s: float, send: Callable[[int, float], None]) -> float:
+    """Call ``send(k, ideal send time)`` for k = 0, 1, ... at ``rate_hz`` for
+    ``duration_s``; returns the wall time it took."""
+    start = time.monotonic()
+    total = round(rate_hz * duration_s)
+    k = 0
+    while k < total:
+        now = time.monotonic()
+        due = min(total, int((now - start) * rate_hz) + 1)
+        while k < due:
+            send(k, start + k / rate_hz)
+            k += 1
+        sleep_until(now + SEND_TICK_S)
+    return time.monotonic() - start
+
+
+def scheduler_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
+    sched = DeliveryScheduler(lambda target, payload: None)
+    cpu0_s = time.process_time()
+    sched.start()
+    try:
+        wall_s = _paced(
+            rate_hz, duration_s, lambda k, ideal: sched.schedule(ideal + delay_s, None, b"")
+        )
+        time.sleep(delay_s + 0.1)
+    finally:
+        sched.stop()
+    return {
+        "rate_hz": rate_hz,
+        "scheduled_per_s": round(rate_hz * duration_s) / wall_s,
+        "delivered": sched.delivered,
+        "delivery_error_ms": sched.lateness.summary_ms(),
+        "cpu_per_s": (time.process_time() - cpu0_s) / wall_s,  # this process, sender included
+    }
+
+
+def router_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
+    got: list[tuple[float, bytes]] = []
+    lock = threading.Lock()
+
+    def on_rx(key: str, payload: bytes) -> None:
+        now = time.monotonic()
+        with lock:
+            got.append((now, payload))
+
+    pad = os.urandom(PAYLOAD_BYTES - _HEAD.size)
+    with tempfile.TemporaryDirectory(prefix="synform-bench-") as tmp:
+        path = Path(tmp) / "bench.toml"
+        path.write_text(SCENARIO.format(delay_s=delay_s))
+        ep = _free_endpoint()
+        with (Path(tmp) / "emulator.log").open("w") as log:
+            cmd = [sys.executable, "-m", "synform", "emulator", "--scenario", str(path)]
+            proc = subprocess.Popen([*cmd, "--listen", ep], stdout=log, stderr=log)
+            try:
+                with Bus.client([ep], timeout_s=30.0) as bus:
+                    fetch_scenario(bus, wire.DEFAULT_FLEET, timeout_s=30.0)  # it is up
+                    bus.subscribe(wire.key_rx(wire.DEFAULT_FLEET, "f1", "leader"), on_rx)
+                    pub = bus.publisher(wire.key_tx(wire.DEFAULT_FLEET, "leader"))
+                    time.sleep(0.3)  # the subscription reaches the router
+
+                    def send(k: int, ideal: float) -> None:
+                        pub.put(_HEAD.pack(k, time.monotonic()) + pad)
+
+                    wall_s = _paced(rate_hz, duration_s, send)
+                    time.sleep(delay_s + 0.5)
+                    replies = bus.get(wire.key_emulator_stats(wire.DEFAULT_FLEET), 5.0)
+                    stats = wire.decode_emulator_stats(replies[0][1]) if replies else None
+            finally:
+                proc.terminate()
+                proc.wait(timeout=10)
+    with lock:
+        rows = list(got)
+    sent = round(rate_hz * duration_s)
+    errors_ms = [(t - _HEAD.unpack_from(p)[1] - delay_s) * 1e3 for t, p in rows]
+    span_s = rows[-1][0] - rows[0][0] if len(rows) > 1 else 0.0
+    out = {
+        "rate_hz": rate_hz,
+        "sent": sent,
+        "received": len(rows),
+        "sent_per_s": sent / wall_s,
+        "received_per_s": (len(rows) - 1) / span_s if span_s > 0 else None,
+        "end_to_end_error_ms": summary_ms(errors_ms) if errors_ms else None,
+        "delivery_error_ms": stats["lateness_ms"] if stats else None,
+    }
+    if stats is not None:
+        out["emulator_cpu_s"] = stats["cpu_s"]  # start-up (≈1 s) included
+        out["refused"] = stats["relay"]["leader->f1"]["refused"]
+    return out
+
+
+def run(
+    rates_hz: Sequence[float],
+    duration_s: float,
+    delay_s: float,
+    progress: Callable[[str], None] = lambda _: None,
+) -> dict:
+    tune_process()  # the scheduler thread inherits the emulator's timer slack
+    result: dict = {
+        "delay_s": delay_s,
+        "duration_s": duration_s,
+        "payload_bytes": PAYLOAD_BYTES,
+        "cpus": os.cpu_count(),
+        "load_avg_1min_before": os.getloadavg()[0],
+        "scheduler": [],
+        "router": [],
+    }
+    for rate in rates_hz:
+        progress(f"scheduler at {rate:g} msg/s")
+        result["scheduler"].append(scheduler_run(rate, duration_s, delay_s))
+        progress(f"router at {rate:g} msg/s")
+        result["router"].append(router_run(rate, duration_s, delay_s))
+    result["load_avg_1min_after"] = os.getloadavg()[0]
+    return result

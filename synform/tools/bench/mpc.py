@@ -1,0 +1,79 @@
+"""``synform bench mpc``: the shipped controller against CasADi + IPOPT, in one closed loop.
+
+Both controllers drive follower f1 of ``paper_4_1_circle`` (leader on its reference,
+no delay) from the same start; each tick's solve time and the whole agent tick are timed,
+and the two closed-loop trajectories are compared pose by pose.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from synform import assembly
+from synform.agents.alg1_unified_control import UnifiedAgent
+from synform.messages import Received
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim_world.world import World
+from synform.tools.bench.stats import summary_ms
+
+
+def _closed_loop(solver: str, codegen: bool, steps: int) -> dict:
+    scn = load_scenario(resolve_scenario("paper_4_1_circle"))
+    specs = {rid: assembly.agent_spec(scn, rid) for rid in ("leader", "f1")}
+    specs = {
+        rid: dataclasses.replace(s, mpc=dataclasses.replace(s.mpc, solver=solver, codegen=codegen))
+        for rid, s in specs.items()
+    }
+    agents = {rid: UnifiedAgent(s, timer=time.perf_counter) for rid, s in specs.items()}
+    world = World({rid: assembly.initial_pose(scn, rid) for rid in specs})
+    dt = scn.period_s
+    solve, overhead, poses = [], [], []
+    for k in range(steps):
+        t = k * dt
+        lead = agents["leader"].tick(k, t, world.pose_at("leader", t))
+        pose = world.pose_at("f1", t)
+        t0 = time.perf_counter()
+        res = agents["f1"].tick(k, t, pose, [Received(lead.message, t)])
+        tick_ms = 1e3 * (time.perf_counter() - t0)
+        if res.solve_ms is not None:
+            solve.append(res.solve_ms)
+            overhead.append(tick_ms - res.solve_ms)
+        poses.append(pose)
+        world.apply("leader", t, lead.command)
+        world.apply("f1", t, res.command)
+    return {
+        "backend": agents["f1"]._mpc.backend if agents["f1"]._mpc else "none",
+        "solve": summary_ms(solve),
+        "python_overhead": summary_ms(overhead),
+        "poses": np.asarray(poses),
+    }
+
+
+def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict:
+    out = {}
+    for name, solver, codegen in (("shipped", "sqp", True), ("ipopt", "ipopt", False)):
+        if progress:
+            progress(name)
+        out[name] = _closed_loop(solver, codegen, steps)
+    diff = np.hypot(*(out["shipped"]["poses"][:, :2] - out["ipopt"]["poses"][:, :2]).T)
+    result = {
+        "steps": steps,
+        "scenario": "paper_4_1_circle (f1)",
+        "max_trajectory_diff_m": float(diff.max()),
+        "trajectory_tolerance_m": 1e-3,
+    }
+    for name in ("shipped", "ipopt"):
+        r = out[name]
+        result[name] = {
+            "backend": r["backend"],
+            **{k: r["solve"][k] for k in ("p50_ms", "p99_ms", "max_ms", "mean_ms")},
+            "python_overhead_p50_ms": r["python_overhead"]["p50_ms"],
+            "python_overhead_p99_ms": r["python_overhead"]["p99_ms"],
+        }
+    result["speedup_p50"] = result["ipopt"]["p50_ms"] / result["shipped"]["p50_ms"]
+    result["same_trajectory"] = result["max_trajectory_diff_m"] <= result["trajectory_tolerance_m"]
+    return result

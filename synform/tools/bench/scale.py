@@ -1,0 +1,267 @@
+"""``synform bench scale``: a generated tree formation of N robots through ``synform up``.
+
+The scenario comes from ``synform.formation_gen``; the solver cache is filled first (so no
+process compiles at start), then ``synform up`` runs it as N + 2 real processes over a real
+router on loopback. While it runs, every process's CPU time and memory are read from
+``/proc`` twice (after start-up and shortly before the end), and the machine's CPU use
+over the same window from ``/proc/stat``; at the end the world's metrics JSON gives
+deadline misses, loop jitter, formation errors and the emulator's per-link counters.
+
+The formation *held* when every follower settled (its ground-truth formation error stays
+below the scenario's ``settle_threshold_m``, 0.2 m, to the end of the run).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from synform.cli.solver_cmd import prebuild_solver
+from synform.scenario.loading import scenario_from_dict
+from synform.tools import formation_gen
+
+UP_READY = "all processes up ("
+SAMPLE_AFTER_START_S = 2.0  # let every loop reach its pace before the first /proc reading
+SAMPLE_BEFORE_END_S = 1.0
+_TICK_HZ = os.sysconf("SC_CLK_TCK")
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _proc_sample(pid: int) -> dict[str, float] | None:
+    """CPU seconds and memory (RSS, PSS in MB) of one live process."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        mem = {}
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            key, _, rest = line.partition(":")
+            if key in ("Rss", "Pss"):
+                mem[key] = int(rest.split()[0]) / 1024.0
+    except OSError:
+        return None
+    cpu_s = (int(stat[11]) + int(stat[12])) / _TICK_HZ  # utime + stime
+    return {"cpu_s": cpu_s, "rss_mb": mem.get("Rss", 0.0), "pss_mb": mem.get("Pss", 0.0)}
+
+
+def _machine_busy() -> tuple[float, float]:
+    """(busy, total) CPU jiffies of the whole machine."""
+    vals = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    idle = vals[3] + vals[4]  # idle + iowait
+    return float(sum(vals) - idle), float(sum(vals))
+
+
+def _children(parent: int) -> dict[str, int]:
+    """``up``'s children by name (``emulator``, ``world``, robot ids) -> pid."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) != parent:
+                continue
+            argv = (d / "cmdline").read_bytes().decode().split("\0")
+        except (OSError, ValueError, IndexError):
+            continue
+        cmd = argv[argv.index("synform.cli.main") + 1] if "synform.cli.main" in argv else ""
+        name = argv[argv.index("--robot") + 1] if "--robot" in argv else cmd
+        if name:
+            out[name] = int(d.name)
+    return out
+
+
+class _Watcher:
+    """Reads ``up``'s stderr: when every process is up, and their pids."""
+
+    def __init__(self, popen: subprocess.Popen) -> None:
+        self.ready_at: float | None = None
+        self.tail: list[str] = []
+        self.ready = threading.Event()
+        self._thread = threading.Thread(target=self._read, args=(popen,), daemon=True)
+        self._thread.start()
+
+    def _read(self, popen: subprocess.Popen) -> None:
+        assert popen.stderr is not None
+        for line in popen.stderr:
+            self.tail = [*self.tail[-19:], line.rstrip()]
+            if UP_READY in line and self.ready_at is None:
+                self.ready_at = time.monotonic()
+                self.ready.set()
+
+    def join(self) -> None:
+        self._thread.join(timeout=5.0)
+
+
+def _snapshot(pids: dict[str, int]) -> tuple[float, tuple[float, float], dict[str, dict]]:
+    t = time.monotonic()
+    busy = _machine_busy()
+    return t, busy, {n: s for n, p in pids.items() if (s := _proc_sample(p)) is not None}
+
+
+def _usage(first: tuple, last: tuple, agents: list[str]) -> dict:
+    """CPU % and memory per process between two snapshots."""
+    (t0, m0, s0), (t1, m1, s1) = first, last
+    span_s = t1 - t0
+    per = {}
+    for name, b in s1.items():
+        a = s0.get(name)
+        if a is not None and span_s > 0:
+            per[name] = {
+                "cpu_pct": 100.0 * (b["cpu_s"] - a["cpu_s"]) / span_s,
+                "rss_mb": b["rss_mb"],
+                "pss_mb": b["pss_mb"],
+            }
+    ag = [per[a] for a in agents if a in per]
+
+    def stats(key: str) -> dict[str, float | None]:
+        v = np.array([p[key] for p in ag])
+        if v.size == 0:
+            return {"mean": None, "max": None}
+        return {"mean": float(v.mean()), "max": float(v.max())}
+
+    busy = m1[0] - m0[0]
+    total = m1[1] - m0[1]
+    ncpu = os.cpu_count() or 1
+    return {
+        "window_s": span_s,
+        "agent_cpu_pct": stats("cpu_pct"),
+        "agent_rss_mb": stats("rss_mb"),
+        "agent_pss_mb": stats("pss_mb"),
+        "agents_cpu_pct_total": float(sum(p["cpu_pct"] for p in ag)),
+        "world": per.get("world"),
+        "emulator": per.get("emulator"),
+        "up": per.get("up"),
+        "total_pss_mb": float(sum(p["pss_mb"] for p in per.values())),
+        # Machine-wide, including whatever else ran beside the bench.
+        "machine_cpu_pct": 100.0 * ncpu * busy / total if total > 0 else None,
+        "machine_cpus": ncpu,
+    }
+
+
+def _summary(metrics: dict, n_agents: int) -> dict:
+    """The runtime and formation numbers of one ``up`` run's metrics JSON."""
+    robots, runtime = metrics["robots"], metrics["runtime"]
+    agents = [r for r in robots if r in runtime]
+    ticks = sum(robots[r]["ticks"] for r in robots)
+    misses = sum(runtime[r]["deadline_misses"] for r in agents)
+    p99 = [runtime[r]["loop_jitter_ms"]["p99"] for r in agents]
+    tick_p99 = [runtime[r]["tick_ms"]["p99"] for r in agents]
+    rtt_p99 = [runtime[r]["pose_rtt_ms"]["p99"] for r in agents if runtime[r]["pose_rtt_ms"]["p99"]]
+    followers = {r: m for r, m in robots.items() if m["leader"] is not None}
+    steady = [m["steady_rms_m"] for m in followers.values() if m["steady_rms_m"] is not None]
+    final = [m["final_error_m"] for m in followers.values() if m["final_error_m"] is not None]
+    em = runtime.get("emulator") or {}
+    delivered = sum(c.get("delivered", 0) for c in (metrics.get("links") or {}).values())
+    duration_s = metrics["duration_s"]
+    pose_timeouts = sum(robots[r]["counters"].get("pose_timeouts", 0) for r in robots)
+    return {
+        "agents_reporting": len(agents),
+        "ticks": ticks,
+        "expected_ticks": int(n_agents * duration_s / metrics["period_s"]),
+        "deadline_misses": misses,
+        "deadline_miss_rate": misses / ticks if ticks else None,
+        "skipped_ticks": sum(runtime[r]["skipped_ticks"] for r in agents),
+        "pose_timeouts": pose_timeouts,
+        # Instants without a pose in time: no core tick, the previous command stays applied.
+        "pose_timeout_rate": pose_timeouts / (ticks + pose_timeouts) if ticks else None,
+        "jitter_ms_p99": max(p99) if p99 else None,  # the worst agent's p99
+        "jitter_ms_p99_median_agent": float(np.median(p99)) if p99 else None,
+        "tick_ms_p99": max(tick_p99) if tick_p99 else None,
+        "pose_rtt_ms_p99": max(rtt_p99) if rtt_p99 else None,
+        "emulator_msgs_per_s": delivered / duration_s,
+        "emulator_delivery_error_ms": em.get("delivery_error_ms"),
+        "world_cpu_pct": runtime["world"]["cpu_pct"],
+        "formation_held": bool(metrics["all_settled"]),
+        "formation_settle_time_s": metrics["formation_settle_time_s"],
+        "formation_error_steady_rms_m_max": max(steady) if steady else None,
+        "formation_error_final_m_max": max(final) if final else None,
+        "settle_threshold_m": metrics["settle_threshold_m"],
+    }
+
+
+def run(
+    n_agents: int,
+    duration_s: float = 60.0,
+    branching: int = 2,
+    spacing_m: float = 2.0,
+    start_timeout_s: float = 300.0,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    say = progress or (lambda _: None)
+    raw = formation_gen.tree_scenario(n_agents, branching, spacing_m, duration_s)
+    scn = scenario_from_dict(raw)  # the generator's output is validated like a file
+    load = Path("/proc/loadavg").read_text().split()[:3]
+    say("solver cache")
+    t0 = time.perf_counter()
+    backend = prebuild_solver(scn)
+    prebuild_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory(prefix="synform-bench-scale-") as tmp:
+        path = Path(tmp) / f"{raw['name']}.toml"
+        path.write_text(formation_gen.to_toml(raw))
+        metrics_path = Path(tmp) / "metrics.json"
+        args = [sys.executable, "-m", "synform.cli.main", "up", str(path), "--quiet",
+                "--listen", free_endpoint(), "--json", str(metrics_path),
+                "--start-timeout", str(start_timeout_s)]  # fmt: skip
+        say(f"starting {n_agents} agents")
+        started = time.monotonic()
+        popen = subprocess.Popen(
+            args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        watcher = _Watcher(popen)
+        first = last = None
+        try:
+            while not watcher.ready.wait(0.2):
+                if popen.poll() is not None:
+                    break
+            if watcher.ready.is_set():
+                pids = {**_children(popen.pid), "up": popen.pid}
+                say(f"running {duration_s:g} s")
+                assert watcher.ready_at is not None
+                end = watcher.ready_at + duration_s
+                time.sleep(max(0.0, watcher.ready_at + SAMPLE_AFTER_START_S - time.monotonic()))
+                first = _snapshot(pids)
+                time.sleep(max(0.0, end - SAMPLE_BEFORE_END_S - time.monotonic()))
+                last = _snapshot(pids)
+            rc = popen.wait(timeout=start_timeout_s + duration_s + 60.0)
+        finally:
+            if popen.poll() is None:
+                popen.terminate()
+                popen.wait(timeout=30.0)
+            watcher.join()
+        wall_s = time.monotonic() - started
+        if rc != 0 or not metrics_path.exists():
+            tail = "\n".join(watcher.tail[-8:])
+            raise RuntimeError(f"synform up exited with code {rc}:\n{tail}")
+        metrics = json.loads(metrics_path.read_text())
+    agents = list(scn.robots)
+    depth = max(len(scn.chain(r)) for r in agents)
+    rhos = [r.rho_m for r in scn.robots.values() if r.rho_m is not None]
+    return {
+        "agents": n_agents,
+        "duration_s": duration_s,
+        "branching": branching,
+        "tree_depth": depth,
+        "rho_m_max": max(rhos) if rhos else None,
+        "links": len(scn.links),
+        **_summary(metrics, n_agents),
+        "startup_s": None if watcher.ready_at is None else watcher.ready_at - started,
+        "wall_s": wall_s,
+        "solver": backend,
+        "solver_prebuild_s": prebuild_s,
+        "usage": _usage(first, last, agents) if first and last else None,
+        "machine_load_before": [float(v) for v in load],
+    }

@@ -1,0 +1,27 @@
+"""``synform bench sim``: how many times faster than real time the sim shell runs."""
+
+from __future__ import annotations
+
+import time
+
+from synform.scenario.schema import Scenario
+from synform.sim.simulator import simulate
+
+
+def run(scn: Scenario, repeats: int = 3) -> dict:
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = simulate(scn)
+        walls.append(time.perf_counter() - t0)
+    best = min(walls)
+    ticks = sum(len(v) for v in result.ticks.values())
+    return {
+        "scenario": scn.name,
+        "virtual_s": scn.duration_s,
+        "robots": len(scn.robots),
+        "wall_s": walls,
+        "speedup_best": scn.duration_s / best,
+        "speedup_median": scn.duration_s / sorted(walls)[len(walls) // 2],
+        "ticks_per_s": ticks / best,
+    }

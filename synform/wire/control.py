@@ -1,0 +1,193 @@
+"""The robots' traffic: predicted states (with CRC-32), commands, poses and telemetry."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+
+from synform.messages import CommandMsg, PoseMsg, StateMsg, Telemetry
+from synform.wire.fields import (
+    MAX_SPEED,
+    MAX_TRAJ_ROWS,
+    WireError,
+    _field_choice,
+    _pack,
+    _unpack,
+    field_bool,
+    field_counters,
+    field_float,
+    field_int,
+    field_opt_float,
+    field_opt_int,
+    field_str,
+)
+
+
+def state_crc(
+    robot: str, epoch: int, seq: int, stime_s: float, period_s: float, rows: int, traj: bytes
+) -> int:
+    """CRC-32 (zlib) of ``robot ‖ epoch u64 ‖ seq u64 ‖ stime f64 ‖ period f64 ‖ rows u32 ‖
+    traj``, little-endian: a flipped bit anywhere that matters is a counted drop, not a
+    wrong leader state (msgpack alone still decodes most corrupted payloads)."""
+    head = struct.pack("<QQddI", epoch, seq, stime_s, period_s, rows)
+    return zlib.crc32(traj, zlib.crc32(head, zlib.crc32(robot.encode())))
+
+
+def encode_state(msg: StateMsg) -> bytes:
+    traj = np.ascontiguousarray(msg.traj, dtype="<f8")
+    raw = traj.tobytes()
+    rows = traj.shape[0]
+    return _pack(
+        "state",
+        {
+            "robot": msg.sender,
+            "epoch": msg.epoch,
+            "seq": msg.seq,
+            "stime": msg.stime_s,
+            "period": msg.period_s,
+            "rows": rows,
+            "traj": raw,
+            "crc": state_crc(msg.sender, msg.epoch, msg.seq, msg.stime_s, msg.period_s, rows, raw),
+        },
+    )
+
+
+def decode_state(payload: bytes) -> StateMsg:
+    obj = _unpack(payload, "state")
+    rows = field_int(obj, "rows", 1, MAX_TRAJ_ROWS)
+    raw = obj.get("traj")
+    if not isinstance(raw, bytes) or len(raw) != rows * 5 * 8:
+        raise WireError(f"traj: expected {rows * 5 * 8} bytes of little-endian float64")
+    traj = np.frombuffer(raw, dtype="<f8").reshape(rows, 5).astype(np.float64)
+    if not np.all(np.isfinite(traj)) or np.any(np.abs(traj) > 1e9):
+        raise WireError("traj: non-finite or out-of-range value")
+    msg = StateMsg(
+        sender=field_str(obj, "robot"),
+        epoch=field_int(obj, "epoch", 0, 2**63 - 1),
+        seq=field_int(obj, "seq"),
+        stime_s=field_float(obj, "stime"),
+        period_s=field_float(obj, "period", 1e-4, 10.0),
+        traj=traj,
+    )
+    crc = field_int(obj, "crc", 0, 2**32 - 1)
+    if crc != state_crc(msg.sender, msg.epoch, msg.seq, msg.stime_s, msg.period_s, rows, raw):
+        raise WireError("crc: does not match the payload (corrupted in transit)")
+    return msg
+
+
+def encode_cmd(cmd: CommandMsg) -> bytes:
+    return _pack(
+        "cmd",
+        {
+            "robot": cmd.robot,
+            "epoch": cmd.epoch,
+            "step": cmd.step,
+            "vel": cmd.v_mps,
+            "omega": cmd.w_radps,
+        },
+    )
+
+
+def decode_cmd(payload: bytes) -> CommandMsg:
+    obj = _unpack(payload, "cmd")
+    return CommandMsg(
+        robot=field_str(obj, "robot"),
+        epoch=field_int(obj, "epoch", 0, 2**63 - 1),
+        step=field_int(obj, "step"),
+        v_mps=field_float(obj, "vel", -MAX_SPEED, MAX_SPEED),
+        w_radps=field_float(obj, "omega", -MAX_SPEED, MAX_SPEED),
+    )
+
+
+def encode_pose(pose: PoseMsg) -> bytes:
+    return _pack(
+        "pose",
+        {"robot": pose.robot, "x": pose.x_m, "y": pose.y_m, "theta": pose.theta_rad, "t": pose.t_s},
+    )
+
+
+def decode_pose(payload: bytes) -> PoseMsg:
+    obj = _unpack(payload, "pose")
+    return PoseMsg(
+        robot=field_str(obj, "robot"),
+        x_m=field_float(obj, "x", -1e9, 1e9),
+        y_m=field_float(obj, "y", -1e9, 1e9),
+        theta_rad=field_float(obj, "theta", -1e9, 1e9),
+        t_s=field_float(obj, "t"),
+    )
+
+
+ACTIONS = ("control", "brake", "hold", "no_pose")
+
+
+STATUSES = ("", "fresh", "predicted", "waiting", "stale", "hold")
+
+
+def encode_telemetry(t: Telemetry) -> bytes:
+    e = t.error or (None, None, None)
+    return _pack(
+        "telemetry",
+        {
+            "robot": t.robot,
+            "epoch": t.epoch,
+            "step": t.step,
+            "pid": t.pid,
+            "t_local": t.t_local_s,
+            "action": t.action,
+            "status": t.status,
+            "e_x": e[0],
+            "e_y": e[1],
+            "e_theta": e[2],
+            "vel": t.command[0],
+            "omega": t.command[1],
+            "seq_used": t.seq_used,
+            "ahead_steps": t.ahead_steps,
+            "idx": t.idx,
+            "syn_point": t.syn_point,
+            "solve_ms": t.solve_ms,
+            "jitter_ms": t.jitter_ms,
+            "pose_rtt_ms": t.pose_rtt_ms,
+            "tick_ms": t.tick_ms,
+            "deadline_misses": t.deadline_misses,
+            "skipped_ticks": t.skipped_ticks,
+            "counters": t.counters,
+            "cpu_s": t.cpu_s,
+            "rss_mb": t.rss_mb,
+        },
+    )
+
+
+def decode_telemetry(payload: bytes) -> Telemetry:
+    obj = _unpack(payload, "telemetry")
+    err = tuple(field_opt_float(obj, k) for k in ("e_x", "e_y", "e_theta"))
+    if any(v is None for v in err) and any(v is not None for v in err):
+        raise WireError("e_x: e_x, e_y, e_theta are all numbers or all nil")
+    return Telemetry(
+        robot=field_str(obj, "robot"),
+        epoch=field_int(obj, "epoch", 0, 2**63 - 1),
+        step=field_int(obj, "step"),
+        pid=field_int(obj, "pid", 0, 2**32),
+        t_local_s=field_float(obj, "t_local"),
+        action=_field_choice(obj, "action", ACTIONS),
+        status=_field_choice(obj, "status", STATUSES),
+        error=None if err[0] is None else err,  # type: ignore[arg-type]
+        command=(
+            field_float(obj, "vel", -MAX_SPEED, MAX_SPEED),
+            field_float(obj, "omega", -MAX_SPEED, MAX_SPEED),
+        ),
+        seq_used=field_opt_int(obj, "seq_used"),
+        ahead_steps=field_opt_float(obj, "ahead_steps", 0.0, 1e6),
+        idx=field_opt_int(obj, "idx", 0, 1_000_000),
+        syn_point=field_bool(obj, "syn_point"),
+        solve_ms=field_opt_float(obj, "solve_ms", 0.0, 1e6),
+        jitter_ms=field_float(obj, "jitter_ms", -1e6, 1e6),
+        pose_rtt_ms=field_opt_float(obj, "pose_rtt_ms", 0.0, 1e6),
+        tick_ms=field_float(obj, "tick_ms", 0.0, 1e6),
+        deadline_misses=field_int(obj, "deadline_misses"),
+        skipped_ticks=field_int(obj, "skipped_ticks"),
+        counters=field_counters(obj, "counters"),
+        cpu_s=field_float(obj, "cpu_s", 0.0, 1e9),
+        rss_mb=field_float(obj, "rss_mb", 0.0, 1e9),
+    )

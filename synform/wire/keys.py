@@ -1,0 +1,65 @@
+"""Key expressions, all under ``synform/<fleet>/`` (``docs/protocol.md``)."""
+
+from __future__ import annotations
+
+DEFAULT_FLEET = "demo"
+
+
+def key_prefix(fleet: str = DEFAULT_FLEET) -> str:
+    return f"synform/{fleet}"
+
+
+def key_tx(fleet: str, robot: str) -> str:
+    return f"{key_prefix(fleet)}/tx/{robot}"
+
+
+def key_rx(fleet: str, receiver: str, sender: str) -> str:
+    return f"{key_prefix(fleet)}/rx/{receiver}/{sender}"
+
+
+def key_cmd(fleet: str, robot: str) -> str:
+    return f"{key_prefix(fleet)}/world/cmd/{robot}"
+
+
+def key_pose(fleet: str, robot: str) -> str:
+    return f"{key_prefix(fleet)}/world/pose/{robot}"
+
+
+def key_telemetry(fleet: str, robot: str) -> str:
+    return f"{key_prefix(fleet)}/telemetry/{robot}"
+
+
+def key_scenario(fleet: str) -> str:
+    return f"{key_prefix(fleet)}/scenario"
+
+
+def key_emulator_stats(fleet: str) -> str:
+    return f"{key_prefix(fleet)}/emulator/stats"
+
+
+def key_emulator_faults(fleet: str) -> str:
+    return f"{key_prefix(fleet)}/emulator/faults"
+
+
+def key_emulator_events(fleet: str) -> str:
+    return f"{key_prefix(fleet)}/emulator/events"
+
+
+def key_clock_control(fleet: str, robot: str) -> str:
+    """Live clock faults for one agent (``clock_fault``): ``up --chaos`` puts, the agent reads."""
+    return f"{key_prefix(fleet)}/control/clock/{robot}"
+
+
+def key_chaos(fleet: str) -> str:
+    """Each injected fault (``chaos_event``): ``up --chaos`` puts, the world records it."""
+    return f"{key_prefix(fleet)}/chaos/events"
+
+
+def key_alive(fleet: str, name: str) -> str:
+    """Liveliness token of one process: ``emulator``, ``world``, ``up`` or ``agent/<robot>``."""
+    return f"{key_prefix(fleet)}/alive/{name}"
+
+
+def key_last(key: str) -> str:
+    """The last chunk of a key expression (the robot of ``.../tx/<robot>``)."""
+    return key.rsplit("/", 1)[-1]
