@@ -14,15 +14,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+
 from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
 from synform.agents.control.mpc import MpcController, MpcParams
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
 from synform.agents.tracking_error import tracking_error
-from synform.sim_world.unicycle import rollout
-
 from synform.messages import Received, StateMsg
+from synform.sim_world.unicycle import rollout
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class AgentSpec:
     mpc: MpcParams = field(default_factory=MpcParams)
     io: IoLinearizationParams = field(default_factory=IoLinearizationParams)
     delay: DelayParams = field(default_factory=lambda: DelayParams(0, 0, 0.1, 10))
+    mpc_compiled: tuple[Any, str] | None = None  # the shell's compiled solver (MpcController)
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,7 +63,9 @@ class UnifiedAgent:
         """``timer`` (the shell's clock, e.g. ``time.perf_counter``) only measures solves."""
         self.spec = spec
         self.epoch = epoch
-        self._mpc = MpcController(spec.mpc, timer) if spec.controller == "mpc" else None
+        self._mpc = (
+            MpcController(spec.mpc, timer, spec.mpc_compiled) if spec.controller == "mpc" else None
+        )
         self._source = (
             make_leader_source(spec.delay_mode, spec.delay) if spec.leader_id is not None else None
         )

@@ -6,7 +6,7 @@
 FROM python:3.11-slim
 
 # gcc and the C library headers compile CasADi's generated MPC solver
-# (agents/control/solver_cache.py). It is compiled below, at build time, so containers
+# (synform/assembly/solver_cache.py). It is compiled below, at build time, so containers
 # only load it; a scenario with another problem structure compiles once at its first start.
 RUN apt-get update \
     && apt-get install -y --no-install-recommends gcc libc6-dev \

@@ -1,7 +1,7 @@
 """Per-message delay distributions, seeded and pure (``docs/network.md``, "Delay").
 
 Each model draws one delay in seconds from a generator it is handed; the bounds a
-model can reach are stated once, by ``synform.config.delay_bounds_s``. All but
+model can reach are stated once, by the scenario's ``delay_bounds_s``. All but
 ``uniform_steps`` are continuous; truncated ones sample by inverse CDF, so every draw
 costs exactly one random number and the bounds hold exactly.
 """
@@ -14,16 +14,6 @@ from statistics import NormalDist
 from typing import Protocol
 
 import numpy as np
-
-from synform.scenario.network import (
-    ConstantDelayCfg,
-    DelayCfg,
-    EmpiricalDelayCfg,
-    NormalDelayCfg,
-    ParetoDelayCfg,
-    UniformDelayCfg,
-    UniformStepsDelayCfg,
-)
 
 
 class DelayDist(Protocol):
@@ -129,24 +119,3 @@ class EmpiricalDelay:
             return s[0]
         i = min(int(pos), len(s) - 2)
         return s[i] + (pos - i) * (s[i + 1] - s[i])
-
-
-def delay_model(cfg: DelayCfg, period_s: float) -> DelayDist:
-    """The model for a scenario's delay entry (``synform.config`` ``*DelayCfg``)."""
-    if isinstance(cfg, ConstantDelayCfg):
-        return ConstantDelay(cfg.delay_s)
-    if isinstance(cfg, UniformDelayCfg):
-        return UniformDelay(cfg.min_s, cfg.max_s)
-    if isinstance(cfg, UniformStepsDelayCfg):
-        return UniformStepsDelay(cfg.min_steps, cfg.max_steps, period_s)
-    if isinstance(cfg, NormalDelayCfg):
-        return TruncatedNormalDelay(cfg.mean_s, cfg.std_s, cfg.min_s, _or_inf(cfg.max_s))
-    if isinstance(cfg, ParetoDelayCfg):
-        return ShiftedParetoDelay(cfg.min_s, cfg.scale_s, cfg.alpha, _or_inf(cfg.max_s))
-    if isinstance(cfg, EmpiricalDelayCfg):
-        return EmpiricalDelay(tuple(sorted(cfg.samples_s)))
-    raise ValueError(f"delay.dist: unknown distribution {getattr(cfg, 'dist', cfg)!r}")
-
-
-def _or_inf(max_s: float | None) -> float:
-    return math.inf if max_s is None else max_s

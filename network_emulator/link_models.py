@@ -12,8 +12,9 @@ clock of its own. For each message, in this order:
 6. duplication: a second copy with its own delay draw;
 7. per copy: FIFO mode holds it until the previous delivery; corruption flips one bit.
 
-Which configuration applies is decided by the send time: the scenario's fault windows
-(``at_s <= t < at_s + for_s``) and run-time overrides (:meth:`Link.set_overrides`).
+Which configuration applies is decided by the send time: a link holds a schedule of
+``(start_s, LinkParams)`` (the scenario's fault windows), replaced whole by run-time fault
+commands (:meth:`Link.set_schedule`).
 Each mechanism draws from its own generator (:func:`link_rng`), so one link's traffic
 never changes another link's draws, and switching one fault on leaves the others' draws
 where they were.
@@ -24,17 +25,15 @@ from __future__ import annotations
 import math
 import zlib
 from bisect import bisect_right
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-from synform.network_emulator.delay_models import DelayDist, delay_model
-from synform.network_emulator.link_stats import LinkStats
-from synform.network_emulator.loss_models import LossModel, loss_model
-from synform.network_emulator.rate_limit import TokenBucket
 
-from synform.scenario.network import LinkSetup, RateCfg
+from synform.network_emulator.delay_models import DelayDist
+from synform.network_emulator.link_stats import LinkStats
+from synform.network_emulator.loss_models import LossModel
+from synform.network_emulator.rate_limit import RateLimit, TokenBucket
 
 # Generator streams of a link; 0 is the delay stream (the only one before faults existed).
 STREAM_DELAY, STREAM_LOSS, STREAM_DUPLICATE, STREAM_CORRUPT, STREAM_VIOLATION = range(5)
@@ -62,32 +61,17 @@ def flip_bit(payload: bytes, rng: np.random.Generator) -> bytes:
 
 @dataclass(frozen=True)
 class LinkParams:
-    """A :class:`~synform.config.LinkSetup` compiled into models for the per-message path."""
+    """One link configuration, as models for the per-message path."""
 
     delay: DelayDist
-    loss: LossModel | None
-    duplicate: float
-    corrupt: float
-    violation_p: float
-    violation_extra: DelayDist | None
-    rate: RateCfg | None
-    fifo: bool
-    partition: bool
-
-    @classmethod
-    def compile(cls, setup: LinkSetup, period_s: float) -> LinkParams:
-        v = setup.violation
-        return cls(
-            delay=delay_model(setup.delay, period_s),
-            loss=loss_model(setup.loss) if setup.loss is not None else None,
-            duplicate=setup.duplicate,
-            corrupt=setup.corrupt,
-            violation_p=v.p if v is not None else 0.0,
-            violation_extra=delay_model(v.extra, period_s) if v is not None else None,
-            rate=setup.rate,
-            fifo=setup.fifo,
-            partition=setup.partition,
-        )
+    loss: LossModel | None = None
+    duplicate: float = 0.0
+    corrupt: float = 0.0
+    violation_p: float = 0.0
+    violation_extra: DelayDist | None = None
+    rate: RateLimit | None = None
+    fifo: bool = False
+    partition: bool = False
 
 
 class Link:
@@ -101,56 +85,32 @@ class Link:
         self,
         sender: str,
         receiver: str,
-        schedule: Sequence[tuple[float, LinkSetup]],
+        schedule: Sequence[tuple[float, LinkParams]],
         *,
         period_s: float,
         dmax_s: float,
         seed: int,
     ) -> None:
-        assert schedule and schedule[0][0] == 0.0, "a schedule starts at t = 0"
         self.sender, self.receiver = sender, receiver
         self.name = link_name(sender, receiver)
-        self.schedule = tuple(schedule)  # the scenario's: (start_s, setup), sorted
         self.period_s = period_s
         self.dmax_s = dmax_s
-        self.overrides: dict[str, Any] = {}
         self.stats = LinkStats(bin_s=period_s / 10, dmax_s=dmax_s)
         rng = [link_rng(seed, sender, receiver, k) for k in range(5)]
         self._rng_delay, self._rng_loss, self._rng_dup, self._rng_corrupt, self._rng_viol = rng
         self._bad = False  # Gilbert–Elliott channel state
         self._bucket = TokenBucket()
         self._last_delivery_s = -math.inf
-        self._compiled = self._compile(self.schedule)
+        self.set_schedule(schedule)
 
-    # -- configuration ------------------------------------------------------------------
+    def set_schedule(self, schedule: Sequence[tuple[float, LinkParams]]) -> None:
+        """Replace the schedule (sorted ``(start_s, params)``, the first at t = 0).
 
-    def setups(
-        self, overrides: Mapping[str, Any] | None = None
-    ) -> tuple[tuple[float, LinkSetup], ...]:
-        """The schedule with run-time ``overrides`` (default: the current ones) on top."""
-        overrides = self.overrides if overrides is None else overrides
-        if not overrides:
-            return self.schedule
-        return tuple((start, setup.layered(overrides, "")) for start, setup in self.schedule)
-
-    def setup_at(self, t_s: float) -> LinkSetup:
-        """The configuration a message sent at ``t_s`` meets."""
-        setups = self.setups()
-        return setups[max(bisect_right([s for s, _ in setups], t_s) - 1, 0)][1]
-
-    def set_overrides(self, overrides: Mapping[str, Any]) -> None:
-        """Replace the run-time overrides (field -> value, already validated; {} clears).
-
-        Messages sent from now on see them; messages in flight keep their delivery time.
+        Messages sent from now on see it; messages in flight keep their delivery time.
         """
-        compiled = self._compile(self.setups(overrides))
-        self.overrides = dict(overrides)
+        assert schedule and schedule[0][0] == 0.0, "a schedule starts at t = 0"
+        compiled = ([s for s, _ in schedule], [p for _, p in schedule])
         self._compiled = compiled  # one assignment: a concurrent transmit sees old or new
-
-    def _compile(
-        self, setups: Sequence[tuple[float, LinkSetup]]
-    ) -> tuple[list[float], list[LinkParams]]:
-        return [s for s, _ in setups], [LinkParams.compile(c, self.period_s) for _, c in setups]
 
     # -- the per-message path -------------------------------------------------------------
 

@@ -13,6 +13,20 @@ from dataclasses import dataclass, field
 MAX_BINS = 10_000  # histogram bins kept; longer delays count as overflow
 
 
+LINK_COUNTERS = (  # every counter of a link, in the order stats and tables show them
+    "sent",
+    "delivered",
+    "dropped",  # = dropped_partition + dropped_rate + dropped_loss
+    "dropped_partition",
+    "dropped_rate",
+    "dropped_loss",
+    "duplicated",
+    "corrupted",
+    "queued",
+    "beyond_dmax",
+)
+
+
 @dataclass
 class LinkStats:
     bin_s: float  # histogram bin width
@@ -52,16 +66,7 @@ class LinkStats:
 
     def as_dict(self) -> dict:
         return {
-            "sent": self.sent,
-            "delivered": self.delivered,
-            "dropped": self.dropped,
-            "dropped_partition": self.dropped_partition,
-            "dropped_rate": self.dropped_rate,
-            "dropped_loss": self.dropped_loss,
-            "duplicated": self.duplicated,
-            "corrupted": self.corrupted,
-            "queued": self.queued,
-            "beyond_dmax": self.beyond_dmax,
+            **{c: getattr(self, c) for c in LINK_COUNTERS},
             "delay_s": {
                 "min": self.delay_min_s if self.delivered else None,
                 "mean": self.delay_sum_s / self.delivered if self.delivered else None,

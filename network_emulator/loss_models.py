@@ -11,8 +11,6 @@ from typing import Protocol
 
 import numpy as np
 
-from synform.scenario.network import BernoulliLossCfg, GilbertElliottLossCfg, LossCfg
-
 
 class LossModel(Protocol):
     def lost(self, rng: np.random.Generator, bad: bool) -> tuple[bool, bool]:
@@ -60,11 +58,3 @@ class GilbertElliottLoss:
         """Long-run fraction of messages lost."""
         pi_bad = self.bad_fraction
         return pi_bad * self.loss_bad + (1.0 - pi_bad) * self.loss_good
-
-
-def loss_model(cfg: LossCfg) -> LossModel:
-    if isinstance(cfg, BernoulliLossCfg):
-        return BernoulliLoss(cfg.p)
-    if isinstance(cfg, GilbertElliottLossCfg):
-        return GilbertElliottLoss(cfg.p, cfg.r_prob, cfg.loss_bad, cfg.loss_good)
-    raise ValueError(f"loss.model: unknown model {getattr(cfg, 'model', cfg)!r}")

@@ -11,9 +11,14 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from synform.scenario.network import RateCfg
-
 TIME_EPS_S = 1e-9  # times closer than the sim's event resolution (1 ns) count as equal
+
+
+@dataclass(frozen=True)
+class RateLimit:
+    msgs_per_s: float  # sustained rate
+    burst: int = 1  # tokens stored at most
+    queue: int = 0  # messages that may wait for a token (0: police)
 
 
 @dataclass
@@ -23,7 +28,7 @@ class TokenBucket:
     tat_s: float = -math.inf  # theoretical arrival time of the next conforming message
     waiting_s: deque[float] = field(default_factory=deque)  # departures not yet reached
 
-    def admit(self, t_s: float, rate: RateCfg) -> float | None:
+    def admit(self, t_s: float, rate: RateLimit) -> float | None:
         """When a message arriving at ``t_s`` may leave, or None when it is dropped."""
         interval_s = 1.0 / rate.msgs_per_s
         while self.waiting_s and self.waiting_s[0] <= t_s:

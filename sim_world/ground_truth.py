@@ -19,21 +19,19 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from synform.messages import CommandMsg, Telemetry
 from synform.sim_world.formation import formation_error_m
 from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.world import World
-
-from synform import assembly
-from synform.messages import CommandMsg, Telemetry
-from synform.scenario.fault_commands import fault_window_events
-from synform.scenario.schema import Scenario
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
 
 
-def new_samples(scn: Scenario) -> WorldSamples:
+def new_samples(spec: RunSpec) -> WorldSamples:
     return WorldSamples(
-        poses={rid: [] for rid in scn.order()}, formation_error_m={f: [] for _, f in scn.links}
+        poses={rid: [] for rid in spec.order()}, formation_error_m={f: [] for _, f in spec.links}
     )
 
 
@@ -42,17 +40,15 @@ def grid_size(duration_s: float, period_s: float) -> int:
     return math.floor(duration_s / period_s + 1e-9) + 1
 
 
-def record_sample(scn: Scenario, world: World, samples: WorldSamples, t_s: float) -> None:
+def record_sample(spec: RunSpec, world: World, samples: WorldSamples, t_s: float) -> None:
     """Every robot's true pose at ``t_s`` and every follower's formation error (eq. 5)."""
     samples.t_s.append(t_s)
     for rid in samples.poses:
         samples.poses[rid].append(world.pose_at(rid, t_s))
-    for s, f in scn.links:
-        fr = scn.robots[f]
+    for s, f in spec.links:
+        fr = spec.robots[f]
         samples.formation_error_m[f].append(
-            formation_error_m(
-                samples.poses[f][-1][:2], samples.poses[s][-1], fr.rho_m or 0.0, fr.phi_rad
-            )
+            formation_error_m(samples.poses[f][-1][:2], samples.poses[s][-1], fr.rho_m, fr.phi_rad)
         )
 
 
@@ -94,15 +90,15 @@ class RunRecord:
 class GroundTruth:
     """The world, its sample grid and every tick's ground truth (thread-unsafe: lock it)."""
 
-    def __init__(self, scn: Scenario, duration_s: float | None = None) -> None:
-        self.scn = scn
-        self.duration_s = scn.duration_s if duration_s is None else duration_s
-        self.world = World({rid: assembly.initial_pose(scn, rid) for rid in scn.order()})
-        self.samples = new_samples(scn)
-        self._grid_n = grid_size(self.duration_s, scn.period_s)
-        self._ticks: dict[str, dict[tuple[int, int], _Tick]] = {rid: {} for rid in scn.robots}
+    def __init__(self, spec: RunSpec) -> None:
+        self.spec = spec
+        self.duration_s = spec.duration_s
+        self.world = World({rid: r.pose for rid, r in spec.robots.items()})
+        self.samples = new_samples(spec)
+        self._grid_n = grid_size(self.duration_s, spec.period_s)
+        self._ticks: dict[str, dict[tuple[int, int], _Tick]] = {rid: {} for rid in spec.robots}
         self._last: dict[str, tuple[int, int]] = {}  # (epoch, step) of the last command
-        self._epochs: dict[str, list[tuple[int, float]]] = {rid: [] for rid in scn.robots}
+        self._epochs: dict[str, list[tuple[int, float]]] = {rid: [] for rid in spec.robots}
         self._early: dict[tuple[str, int, int], Telemetry] = {}  # telemetry before its cmd
         self.watchdog_stops: set[str] = set()  # robots the watchdog is braking now
         self.events: list[dict] = []
@@ -116,9 +112,9 @@ class GroundTruth:
         """True time has reached ``t_s``: take every grid sample up to it."""
         assert t_s >= self.now_s - 1e-9, "true time never goes back"
         self.now_s = max(self.now_s, t_s)
-        period = self.scn.period_s
+        period = self.spec.period_s
         while not self.ended and len(self.samples.t_s) * period <= t_s + 1e-9:
-            record_sample(self.scn, self.world, self.samples, len(self.samples.t_s) * period)
+            record_sample(self.spec, self.world, self.samples, len(self.samples.t_s) * period)
 
     def pose(self, rid: str, t_s: float) -> tuple[float, float, float]:
         self.advance(t_s)
@@ -149,8 +145,8 @@ class GroundTruth:
         """The robots' own actuator watchdog: ``robots`` (whose agents are gone) brake within
         their acceleration bounds, one period's worth per call (call once per period).
         Returns those it newly started to stop."""
-        c, period = self.scn.controller, self.scn.period_s
-        dv, dw = c.a_v_max_mps2 * period, c.a_w_max_radps2 * period
+        spec = self.spec
+        dv, dw = spec.a_v_max_mps2 * spec.period_s, spec.a_w_max_radps2 * spec.period_s
         newly = []
         for rid in robots:
             v, w = self.world.command(rid)
@@ -212,8 +208,8 @@ class GroundTruth:
         tables = self._tick_tables()
         ticks: dict[str, list[TickRecord]] = {}
         reports: dict[str, list[Telemetry]] = {}
-        for rid in self.scn.order():
-            leader = self.scn.robots[rid].leader
+        for rid in self.spec.order():
+            leader = self.spec.robots[rid].leader
             rows = sorted(self._ticks[rid].items(), key=lambda kv: kv[1].t_true_s)
             ticks[rid] = [self._row(tables, rid, leader, step, t) for (_, step), t in rows]
             reports[rid] = [t.telemetry for _, t in rows if t.telemetry is not None]
@@ -226,8 +222,7 @@ class GroundTruth:
             for r in rows
             if r.syn_point
         ]
-        windows = fault_window_events(self.scn.network, self.duration_s)
-        events = sorted([*self.events, *syn, *windows], key=lambda e: e["t_s"])
+        events = sorted([*self.events, *syn, *self.spec.fault_windows], key=lambda e: e["t_s"])
         return RunRecord(ticks, self.samples, counters, misses, reports, events)
 
     def _row(self, tables: dict, rid: str, leader: str | None, step: int, t: _Tick) -> TickRecord:

@@ -16,9 +16,9 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from synform.sim_world.records import TickRecord, WorldSamples
 
-from synform.scenario.schema import Scenario
+from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.run_spec import RunSpec
 
 # Modes that aim at the leader's state for now.
 SYNC_MODES = ("buffer", "syn_point", "envelope", "none")
@@ -43,15 +43,15 @@ def _percentile(values: Sequence[float], q: float) -> float | None:
 
 
 def robot_metrics(
-    scn: Scenario,
+    spec: RunSpec,
     rid: str,
     ticks: Sequence[TickRecord],
     samples: WorldSamples,
     counters: Mapping[str, int],
     deadline_misses: int = 0,
 ) -> dict:
-    r = scn.robots[rid]
-    period = scn.period_s
+    r = spec.robots[rid]
+    period = spec.period_s
     v = np.array([0.0] + [k.v_cmd for k in ticks])
     w = np.array([0.0] + [k.w_cmd for k in ticks])
     solve = [k.solve_ms for k in ticks if k.solve_ms is not None and math.isfinite(k.solve_ms)]
@@ -81,8 +81,8 @@ def robot_metrics(
         t = np.asarray(samples.t_s)
         err = np.asarray(samples.formation_error_m[rid])
         if err.size:
-            out["settle_time_s"] = settle_time_s(t, err, scn.settle_threshold_m)
-            out["steady_rms_m"] = steady_rms_m(t, err, scn.steady_window_s)
+            out["settle_time_s"] = settle_time_s(t, err, spec.settle_threshold_m)
+            out["steady_rms_m"] = steady_rms_m(t, err, spec.steady_window_s)
             out["final_error_m"] = float(err[-1])
         if r.delay_mode in SYNC_MODES:
             aligned = [
@@ -102,7 +102,7 @@ def robot_metrics(
 
 
 def run_metrics(
-    scn: Scenario,
+    spec: RunSpec,
     shell: str,
     seed: int,
     duration_s: float,
@@ -114,24 +114,24 @@ def run_metrics(
     """The metrics JSON of ``docs/metrics.md``."""
     robots = {
         rid: robot_metrics(
-            scn,
+            spec,
             rid,
             ticks.get(rid, ()),
             samples,
             counters.get(rid, {}),
             (deadline_misses or {}).get(rid, 0),
         )
-        for rid in scn.robots
+        for rid in spec.robots
     }
     followers = [m for m in robots.values() if m["leader"] is not None]
     settles = [m["settle_time_s"] for m in followers]
     return {
-        "scenario": scn.name,
+        "scenario": spec.name,
         "shell": shell,
         "seed": seed,
         "duration_s": duration_s,
-        "period_s": scn.period_s,
-        "settle_threshold_m": scn.settle_threshold_m,
+        "period_s": spec.period_s,
+        "settle_threshold_m": spec.settle_threshold_m,
         "all_settled": all(s is not None for s in settles),
         "formation_settle_time_s": (
             max(settles) if settles and all(s is not None for s in settles) else None

@@ -87,4 +87,5 @@ class Telemetry:
     rss_mb: float  # peak resident set size
 
 
-ROBOT_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+ID_PATTERN = r"[A-Za-z0-9_-]{1,32}"  # robot ids and fleet names
+ROBOT_ID = re.compile(f"^{ID_PATTERN}$")

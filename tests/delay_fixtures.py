@@ -8,8 +8,8 @@ when the two step counters are aligned.
 from __future__ import annotations
 
 import numpy as np
-from synform.agents.delay import DelayParams
 
+from synform.agents.delay import DelayParams
 from synform.messages import Received, StateMsg
 
 PERIOD = 0.1

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from synform.network_emulator.link_models import Link
-
 from synform.assembly.links import build_links
+from synform.network_emulator.link_models import Link
 from synform.scenario.loading import scenario_from_dict
 from synform.scenario.schema import Scenario
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from synform.agents.clock import ClockEvent, SkewedClock, first_tick_mono
 
 

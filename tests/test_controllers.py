@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
 from synform.agents.control.mpc import MpcController, MpcParams
 from synform.agents.tracking_error import tracking_error

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from delay_fixtures import PERIOD, arrivals, params, target_step
+
 from synform.agents.delay import Status
 from synform.agents.delay.alg3_syn_point import SynPointBuffer
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from delay_fixtures import PERIOD, leader_msg, params, target_step
+
 from synform.agents.delay import Status
 from synform.agents.delay.delay_free import DelayFree
 from synform.agents.delay.naive import NaiveLatest
-
 from synform.messages import Received
 
 

@@ -8,9 +8,9 @@ import numpy as np
 from delay_fixtures import PERIOD, leader_msg, params
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from synform.agents.delay import DELAY_MODES, Status, make_leader_source
 from synform.agents.delay.msg_ring import RingSource
-
 from synform.messages import Received
 
 message = st.tuples(

@@ -15,11 +15,12 @@ import msgpack
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from runtime_procs import free_endpoint, synform
+from runtime_procs import synform
+from scenario_text import star_robots
 
 from synform import assembly, wire
 from synform.assembly.fault_control import FaultControl
-from synform.runtime.transport import Bus
+from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 
 PERIOD_S = 0.1
@@ -31,17 +32,7 @@ period_s = {PERIOD_S}
 dmin_s = 0.0
 dmax_s = 0.2
 delay = {{ dist = "constant", delay_s = 0.02 }}
-[robots.leader]
-reference = {{ v_mps = 1.0, w_radps = 0.0 }}
-[robots.f1]
-leader = "leader"
-rho_m = 1.0
-phi_deg = 0.0
-[robots.f2]
-leader = "leader"
-rho_m = 1.0
-phi_deg = 0.0
-"""
+""" + star_robots("f1", "f2")
 
 
 class Traffic:
@@ -242,7 +233,7 @@ def test_any_fault_payload_decodes_or_raises_wire_error(kind: str, body: dict) -
 def test_replies_and_stats_survive_the_wire() -> None:
     scn = load_scenario(resolve_scenario("paper_4_3"))
     links = assembly.build_links(scn, 1)
-    fc = FaultControl(links, scn.network, scn.period_s)
+    fc = FaultControl(links, scn)
     for k in range(50):
         links[("leader", "f1")].transmit(0.1 * k, b"x" * 40)
     for cmd in ("set leader->* loss=0.2 duplicate=0.1", "show", "clear f1->f3", "set x y", "show"):

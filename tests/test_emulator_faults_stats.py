@@ -12,11 +12,12 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from runtime_procs import free_endpoint, synform
+from runtime_procs import synform
+from scenario_text import star_robots
 from scipy import stats as sps
 
 from synform import assembly, wire
-from synform.runtime.transport import Bus
+from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario
 
 N = 1000
@@ -35,17 +36,7 @@ delay = {{ dist = "constant", delay_s = 0.01 }}
 loss = {{ model = "bernoulli", p = 0.3 }}
 duplicate = 0.1
 corrupt = 0.1
-[robots.leader]
-reference = {{ v_mps = 1.0, w_radps = 0.0 }}
-[robots.f1]
-leader = "leader"
-rho_m = 1.0
-phi_deg = 0.0
-[robots.f2]
-leader = "leader"
-rho_m = 1.0
-phi_deg = 0.0
-"""
+""" + star_robots("f1", "f2")
 
 
 def test_delays_losses_copies_and_bit_flips_are_the_models(procs, tmp_path: Path) -> None:

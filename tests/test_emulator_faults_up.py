@@ -9,7 +9,9 @@ import subprocess
 import time
 from pathlib import Path
 
-from runtime_procs import Lines, free_endpoint, synform
+from runtime_procs import Lines, synform
+
+from synform.runtime.transport import free_endpoint
 
 SCENARIO = """
 name = "faults_up"

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
 from synform.agents.delay.envelope import EnvelopeSync
-
 from synform.messages import Received, StateMsg
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import load_scenario

@@ -9,10 +9,10 @@ import math
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from synform.agents.alg1_unified_control import AgentSpec, UnifiedAgent
 from synform.agents.control.mpc import MpcParams
 from synform.agents.delay import DELAY_MODES, DelayParams, make_leader_source
-
 from synform.messages import Received, StateMsg
 
 

@@ -25,7 +25,7 @@ NET = {"dmax_s": 1.0, "delay": {"dist": "uniform_steps", "min_steps": 0, "max_st
 
 def control(network: dict | None = None) -> FaultControl:
     scn = scenario(network or NET, followers=("f1", "f2", "f3"))
-    return FaultControl(build_links(scn, seed=2), scn.network, scn.period_s)
+    return FaultControl(build_links(scn, seed=2), scn)
 
 
 def test_parse_set_into_typed_changes():
@@ -115,7 +115,7 @@ def test_a_refused_command_changes_nothing():
     reply = fc.execute("set * delay=constant:1.5 duplicate=0.5")
     assert reply["ok"] is False
     assert reply["error"].startswith("delay: link leader->f2 delays [1.5, 1.5] s leave")
-    assert {n: lk.overrides.keys() for n, lk in _named(fc).items()} == {
+    assert {n: o.keys() for n, o in fc.overrides.items()} == {
         "leader->f1": set(),
         "leader->f2": {"loss"},
         "leader->f3": set(),
@@ -145,9 +145,9 @@ def test_set_takes_effect_for_messages_sent_after_it_and_clear_restores():
     assert lk.transmit(2.1, b"m") == [] and len(_named(fc)["leader->f2"].transmit(2.1, b"m")) == 2
     assert fc.execute("clear leader->f1")["links"] == ["leader->f1"]
     assert all(len(lk.transmit(3.0 + k * 0.1, b"m")) == 1 for k in range(10))
-    assert _named(fc)["leader->f2"].overrides == {"duplicate": 1.0}
+    assert fc.overrides["leader->f2"] == {"duplicate": 1.0}
     fc.execute("clear")
-    assert all(not x.overrides for x in fc.links.values())
+    assert not any(fc.overrides.values())
 
 
 def test_run_time_overrides_sit_on_top_of_fault_windows():
@@ -186,11 +186,7 @@ def test_show_and_stats_are_plain_serializable_dicts():
 def test_the_same_commands_replay_the_same_traffic():
     def run() -> list:
         lks = links(NET, seed=4)
-        fc = FaultControl(
-            {(lk.sender, lk.receiver): lk for lk in lks.values()},
-            scenario(NET).network,
-            0.1,
-        )
+        fc = FaultControl({(lk.sender, lk.receiver): lk for lk in lks.values()}, scenario(NET))
         out = []
         for k in range(300):
             if k == 100:

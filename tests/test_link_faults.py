@@ -8,6 +8,7 @@ import itertools
 import numpy as np
 import pytest
 from link_helpers import delays_s, link, links, send
+
 from synform.network_emulator.link_models import link_rng
 from synform.network_emulator.loss_models import GilbertElliottLoss
 

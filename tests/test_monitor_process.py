@@ -9,12 +9,12 @@ import urllib.request
 from pathlib import Path
 
 import msgpack
-from runtime_procs import Lines, free_endpoint, synform
+from runtime_procs import Lines, synform
 from test_rerun_log import read_rrd
 
 from synform import wire
 from synform.messages import PoseMsg, Telemetry
-from synform.runtime.transport import Bus
+from synform.runtime.transport import Bus, free_endpoint
 
 SCENARIO = "paper_4_1_line"
 

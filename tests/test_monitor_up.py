@@ -18,10 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun as rr
-from runtime_procs import Procs, free_endpoint, synform
+from runtime_procs import Procs, synform
 from test_rerun_log import read_rrd
 
 from synform.observe.run_folder import read_world
+from synform.runtime.transport import free_endpoint
 
 DELAY_S, FAULT_DELAY_S, FAULT_AT_S, FAULT_FOR_S = 0.3, 0.4, 2.0, 1.5
 SETS = [

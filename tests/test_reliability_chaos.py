@@ -5,12 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from synform.sim_world.ground_truth import GroundTruth
-from synform.sim_world.recovery import recovery
 
+from synform import assembly
 from synform.messages import CommandMsg
 from synform.scenario.chaos_plan import ChaosError, load_plan
 from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim_world.ground_truth import GroundTruth
+from synform.sim_world.recovery import recovery
 
 REPO = Path(__file__).resolve().parents[1]
 TRIO = load_scenario(resolve_scenario("chaos_trio"))
@@ -78,7 +79,7 @@ def test_a_dip_under_the_threshold_shorter_than_the_hold_is_not_recovery() -> No
 
 
 def test_a_lost_agents_robot_brakes_within_its_bounds() -> None:
-    gt = GroundTruth(TRIO)
+    gt = GroundTruth(assembly.run_spec(TRIO))
     gt.command(CommandMsg("leader", 1, 0, 1.0, 0.4), 0.0)
     a = TRIO.controller.a_v_max_mps2 * TRIO.period_s
     assert gt.brake(0.1, ["leader"]) == ["leader"]

@@ -22,7 +22,9 @@ import json
 from pathlib import Path
 
 import pytest
-from runtime_procs import free_endpoint, synform
+from runtime_procs import synform
+
+from synform.runtime.transport import free_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
 RECOVERY_KILL_S = 25.0

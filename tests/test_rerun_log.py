@@ -11,13 +11,13 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 from click.testing import CliRunner
-from synform.sim_world.formation import desired_pose
-from synform.sim_world.records import TickRecord
 
 from synform.cli.main import cli
 from synform.observe.recording import FormationLogger, local_timeline, record_run
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import SimResult, simulate
+from synform.sim_world.formation import desired_pose
+from synform.sim_world.records import TickRecord
 
 
 def read_rrd(path: Path) -> dict[str, dict[str, list]]:

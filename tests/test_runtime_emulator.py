@@ -10,12 +10,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from runtime_procs import free_endpoint, synform
+from runtime_procs import synform
 
 from synform import wire
-from synform.cli.runtime_common import fetch_scenario
 from synform.messages import StateMsg
-from synform.runtime.transport import Bus
+from synform.runtime.connect import fetch_scenario
+from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario
 
 SCENARIO = """

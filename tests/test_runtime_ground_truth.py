@@ -8,10 +8,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from synform.sim_world.ground_truth import GroundTruth, tick_time_at
 
+from synform import assembly
 from synform.messages import CommandMsg, Telemetry
 from synform.scenario.loading import scenario_from_dict
+from synform.sim_world.ground_truth import GroundTruth, tick_time_at
 
 SCN = scenario_from_dict(
     {
@@ -32,14 +33,14 @@ TEL = Telemetry(
 
 
 def test_a_command_moves_the_robot_from_its_arrival_on() -> None:
-    gt = GroundTruth(SCN)
+    gt = GroundTruth(assembly.run_spec(SCN))
     assert gt.command(CommandMsg("leader", 1, 0, 1.0, 0.0), 0.2) is None
     x, y, th = gt.pose("leader", 0.7)
     assert x == pytest.approx(0.5) and y == pytest.approx(0.0) and th == pytest.approx(0.0)
 
 
 def test_grid_samples_keep_the_motion_they_had_at_their_time() -> None:
-    gt = GroundTruth(SCN)
+    gt = GroundTruth(assembly.run_spec(SCN))
     gt.command(CommandMsg("leader", 1, 0, 1.0, 0.0), 0.0)
     gt.command(CommandMsg("leader", 1, 1, 0.0, 0.0), 0.25)  # stops, samples 0.1, 0.2 taken first
     gt.advance(0.5)
@@ -51,7 +52,7 @@ def test_grid_samples_keep_the_motion_they_had_at_their_time() -> None:
 
 
 def test_stale_commands_are_dropped_a_new_epoch_is_not() -> None:
-    gt = GroundTruth(SCN)
+    gt = GroundTruth(assembly.run_spec(SCN))
     assert gt.command(CommandMsg("leader", 1, 5, 1.0, 0.0), 0.1) is None
     assert gt.command(CommandMsg("leader", 1, 5, 2.0, 0.0), 0.2) == "stale"
     assert gt.command(CommandMsg("leader", 1, 4, 2.0, 0.0), 0.2) == "stale"
@@ -61,7 +62,7 @@ def test_stale_commands_are_dropped_a_new_epoch_is_not() -> None:
 
 
 def test_record_joins_telemetry_even_when_it_overtakes_its_command() -> None:
-    gt = GroundTruth(SCN)
+    gt = GroundTruth(assembly.run_spec(SCN))
     gt.telemetry(replace(TEL, step=0, counters={"received": 1}))  # before its command
     gt.command(CommandMsg("f1", 1, 0, 0.5, 0.0), 0.05)
     gt.command(CommandMsg("f1", 1, 1, 0.6, 0.0), 0.15)
@@ -78,7 +79,7 @@ def test_record_joins_telemetry_even_when_it_overtakes_its_command() -> None:
 
 
 def test_phase_error_uses_the_leaders_tick_times() -> None:
-    gt = GroundTruth(SCN)
+    gt = GroundTruth(assembly.run_spec(SCN))
     for k in range(8):  # the leader samples at 0.013 + k * 0.1
         gt.command(CommandMsg("leader", 3, k, 1.0, 0.0), 0.013 + 0.1 * k)
         if k == 6:  # f1 at 0.65 uses the leader's seq 1 evaluated 5 periods ahead = step 6

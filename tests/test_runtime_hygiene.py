@@ -11,7 +11,9 @@ import socket
 import subprocess
 
 import pytest
-from runtime_procs import Lines, free_endpoint, synform
+from runtime_procs import Lines, synform
+
+from synform.runtime.transport import free_endpoint
 
 UP_S = 60.0  # start-up (imports, solver builds) on a busy 2-core machine
 

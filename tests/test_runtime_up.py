@@ -22,9 +22,10 @@ import json
 from pathlib import Path
 
 import pytest
-from runtime_procs import free_endpoint, synform
+from runtime_procs import synform
 
 from synform.observe.run_folder import read_world, write_run
+from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import simulate
 

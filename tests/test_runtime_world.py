@@ -10,11 +10,11 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from runtime_procs import free_endpoint, synform
+from runtime_procs import synform
 
 from synform import wire
 from synform.messages import CommandMsg, PoseMsg
-from synform.runtime.transport import Bus
+from synform.runtime.transport import Bus, free_endpoint
 
 SOLO = """
 name = "solo"

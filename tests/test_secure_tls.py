@@ -11,9 +11,10 @@ from pathlib import Path
 
 import pytest
 from runtime_procs import Lines, synform
-from zenoh_sessions import Session, client_config, free_endpoint
+from zenoh_sessions import Session, client_config
 
 from synform import wire
+from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.security.acl import ROUTER
 from synform.security.credentials import SecurityError, load_overlay, process_file, write_secrets

@@ -12,10 +12,11 @@ import threading
 from pathlib import Path
 
 import pytest
-from runtime_procs import Lines, free_endpoint, synform
+from runtime_procs import Lines, synform
 from zenoh_sessions import Session, client_config
 
 from synform import wire
+from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.security.credentials import load_overlay
 from synform.security.forgery_probe import forged_keys_for, probe_forgery

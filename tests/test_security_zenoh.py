@@ -12,9 +12,10 @@ from typing import Any
 
 import pytest
 import zenoh
-from zenoh_sessions import Session, client_config, free_endpoint, router_config
+from zenoh_sessions import Session, client_config, router_config
 
 from synform import wire
+from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import load_scenario
 from synform.scenario.schema import Scenario
 from synform.security.acl import ROUTER

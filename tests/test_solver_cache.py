@@ -6,15 +6,21 @@ import dataclasses
 
 import numpy as np
 import pytest
-from synform.agents.control import mpc as mpc_module
-from synform.agents.control import solver_cache
+
 from synform.agents.control.mpc import MpcController, MpcParams
+from synform.assembly import solver_cache
+from synform.assembly.solver_cache import mpc_solver
+
+
+def _compiled(p: MpcParams) -> MpcController:
+    return MpcController(p, compiled=mpc_solver(p, codegen=True))
+
 
 ARGS = ((1.0, 0.5, 0.2), (0.5, 0.0), (1.0, 0.1), 1.0, 0.5)
 
 
 def test_compiled_solver_is_cached_and_agrees_with_the_interpreted_one() -> None:
-    compiled = MpcController(MpcParams(codegen=True))
+    compiled = _compiled(MpcParams())
     assert compiled.backend.startswith("sqp compiled")
     lib = compiled.backend.split("(")[1].rstrip(")")
     assert lib.endswith(".so") and solver_cache.cache_dir().as_posix() in lib
@@ -25,27 +31,28 @@ def test_compiled_solver_is_cached_and_agrees_with_the_interpreted_one() -> None
 
 
 def test_a_different_problem_gets_a_different_binary() -> None:
-    a = MpcController(MpcParams(codegen=True)).backend
-    b = MpcController(MpcParams(codegen=True, horizon=11)).backend
+    a = _compiled(MpcParams()).backend
+    b = _compiled(MpcParams(horizon=11)).backend
     assert a != b
 
 
 def test_without_a_compiler_the_interpreted_solver_is_used(monkeypatch, tmp_path) -> None:
     monkeypatch.setattr(solver_cache, "CC", "no-such-compiler-synform")
     monkeypatch.setenv("SYNFORM_CACHE_DIR", str(tmp_path))
-    mpc_module._build_solver.cache_clear()
+    mpc_solver.cache_clear()
     try:
-        ctrl = MpcController(dataclasses.replace(MpcParams(codegen=True), max_iter=24))
+        ctrl = _compiled(dataclasses.replace(MpcParams(), max_iter=24))
         assert "interpreted" in ctrl.backend and "no C compiler" in ctrl.backend
         assert ctrl.solve(*ARGS).ok
         assert not list(tmp_path.iterdir())
     finally:
-        mpc_module._build_solver.cache_clear()
+        mpc_solver.cache_clear()
 
 
 @pytest.mark.parametrize("solver", ["sqp", "ipopt"])
 def test_solve_time_only_when_a_timer_is_injected(solver: str) -> None:
     assert MpcController(MpcParams(solver=solver)).solve(*ARGS).solve_ms is None
+    assert mpc_solver(MpcParams(solver=solver), codegen=False) is None
     ticks = iter(range(100))
     timed = MpcController(MpcParams(solver=solver), timer=lambda: float(next(ticks)))
     assert timed.solve(*ARGS).solve_ms == pytest.approx(1000.0)

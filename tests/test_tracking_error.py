@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from synform.agents.tracking_error import error_rates, tracking_error
 from synform.sim_world.formation import desired_pose, formation_error_m
 from synform.sim_world.unicycle import step_pose

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from synform.sim_world.unicycle import rollout, step_pose
 from synform.sim_world.world import World
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -14,12 +13,6 @@ import zenoh
 from synform.security.credentials import merge_config
 
 _NO_SCOUTING = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
-
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def router_config(endpoint: str, overlay: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -8,9 +8,9 @@ which becomes the next velocity state, and the error evolves by eq. 11 under ``c
 Fig. 5 puts the R weights on ``W(0,0)``: a typo; they weigh the accelerations here.
 
 The NLP is solved by CasADi's ``sqpmethod`` with the ``qrqp`` QP solver, warm-started
-from the previous solution shifted by one period (or IPOPT, for comparison). With
-``codegen`` the same SQP solver is generated as C and compiled once into a cache shared by
-every process (``agents.control.solver_cache``).
+from the previous solution shifted by one period (or IPOPT, for comparison). The shell may
+hand the controller a compiled twin of :func:`nlp_solver` (``synform.assembly.solver_cache``);
+the core itself never compiles.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from synform.agents.control.solver_cache import compiled
+
 from synform.agents.tracking_error import error_rates
 
 NX, NU, NP = 5, 2, 10  # states, controls, parameters (x0 + v_j, w_j, rho, phi, d)
@@ -41,7 +41,6 @@ class MpcParams:
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
     max_iter: int = 25
-    codegen: bool = False  # sqp only: compiled C from the solver cache
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,8 +77,8 @@ def _discrete_model(p: MpcParams) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=8)
-def _build_solver(p: MpcParams) -> tuple[ca.Function, str]:
-    """The NLP solver for ``p`` and how it runs; built once per process and parameter set
+def nlp_solver(p: MpcParams) -> ca.Function:
+    """The interpreted NLP solver for ``p``; built once per process and parameter set
     (robots with the same parameters share it: warm starts live in each controller)."""
     n = p.horizon
     step = _discrete_model(p)
@@ -95,11 +94,7 @@ def _build_solver(p: MpcParams) -> tuple[ca.Function, str]:
     cost += ca.dot(qn, xs[:3, n] ** 2)
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     nlp = {"x": w, "f": cost, "g": ca.vertcat(*g), "p": par}
-    solver = ca.nlpsol("mpc", _solver_plugin(p), nlp, _options(p))
-    if p.codegen and p.solver == "sqp":
-        solver, how = compiled(solver)
-        return solver, f"{p.solver} {how}"
-    return solver, f"{p.solver} interpreted"
+    return ca.nlpsol("mpc", _solver_plugin(p), nlp, _options(p))
 
 
 def _solver_plugin(p: MpcParams) -> str:
@@ -147,15 +142,24 @@ class MpcController:
     """One controller per robot, reused every period.
 
     ``timer`` (e.g. ``time.perf_counter``) is injected by the shell that wants solve times;
-    the controller itself never reads a clock.
+    the controller itself never reads a clock. ``compiled`` is a ``(solver, description)``
+    pair that stands in for :func:`nlp_solver` (same problem, compiled by the shell).
     """
 
-    def __init__(self, params: MpcParams, timer: Callable[[], float] | None = None) -> None:
+    def __init__(
+        self,
+        params: MpcParams,
+        timer: Callable[[], float] | None = None,
+        compiled: tuple[ca.Function, str] | None = None,
+    ) -> None:
         self.params = p = params
         self._timer = timer
         n = p.horizon
-        self._solver, self.backend = _build_solver(p)
-        self._stats = p.solver == "ipopt" or not p.codegen
+        if compiled is None:
+            self._solver, self.backend = nlp_solver(p), f"{p.solver} interpreted"
+        else:
+            self._solver, self.backend = compiled
+        self._stats = compiled is None  # a compiled solver keeps no statistics
 
         inf = np.inf
         x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 
 from synform.agents.delay.msg_ring import RingSource
 from synform.agents.delay.source import DelayParams, LeaderEstimate
-
 from synform.messages import Received
 
 

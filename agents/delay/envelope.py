@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from synform.agents.delay.msg_ring import MsgRing
 from synform.agents.delay.prediction import state_ahead
 from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status, SyncState
-
 from synform.messages import Received, StateMsg
 
 WINDOW_S = 120.0  # messages older than this stop constraining the envelope

@@ -17,7 +17,6 @@ from collections.abc import Sequence
 
 from synform.agents.delay.prediction import state_ahead
 from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status
-
 from synform.messages import Received, StateMsg
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from synform.agents.delay.source import LeaderEstimate, LeaderSource, Status
-
 from synform.messages import Received
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from synform.sim_world.unicycle import step_pose
 
 

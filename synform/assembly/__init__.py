@@ -5,3 +5,4 @@ scenario schema on the core's behalf.
 
 from synform.assembly.links import *  # noqa: F403
 from synform.assembly.robots import *  # noqa: F403
+from synform.assembly.world import *  # noqa: F403

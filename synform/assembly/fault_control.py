@@ -5,9 +5,11 @@ queryable (and the sim shell) executes. Parsing lives in
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Mapping
 from typing import Any
 
+from synform.assembly.links import compiled_schedule
 from synform.network_emulator.link_models import Link
 from synform.scenario.fault_commands import (
     ClearFaults,
@@ -19,11 +21,8 @@ from synform.scenario.fault_commands import (
     parse_fault_command,
     setup_dict,
 )
-from synform.scenario.network import (
-    NetworkCfg,
-    bound_problem,
-    pattern_matches,
-)
+from synform.scenario.network import LinkSetup, bound_problem, pattern_matches
+from synform.scenario.schema import Scenario
 
 
 class FaultControl:
@@ -32,13 +31,36 @@ class FaultControl:
     ``execute`` is what the ``emulator/faults`` queryable calls: it never raises on bad
     input and returns a JSON-ready reply with ``"ok"`` and a one-line ``"message"`` to log.
     Each link switches in one assignment, so a concurrent ``transmit`` sees either the
-    old or the new configuration.
+    old or the new configuration. The run-time overrides (link field -> value, per link)
+    are kept here, over each link's scenario schedule.
     """
 
-    def __init__(self, links: Mapping[tuple[str, str], Link], network: NetworkCfg, period_s: float):
+    def __init__(self, links: Mapping[tuple[str, str], Link], scn: Scenario):
         self.links = dict(links)
-        self.network = network
-        self.period_s = period_s
+        self.network = scn.network
+        self.period_s = scn.period_s
+        self._base = {lk.name: scn.link_schedule(s, r) for (s, r), lk in self.links.items()}
+        self.overrides: dict[str, dict[str, Any]] = {lk.name: {} for lk in self.links.values()}
+
+    def setups(
+        self, link: Link, overrides: Mapping[str, Any] | None = None
+    ) -> tuple[tuple[float, LinkSetup], ...]:
+        """``link``'s scenario schedule with run-time ``overrides`` (default: its current
+        ones) on top."""
+        overrides = self.overrides[link.name] if overrides is None else overrides
+        base = self._base[link.name]
+        if not overrides:
+            return base
+        return tuple((start, setup.layered(overrides, "")) for start, setup in base)
+
+    def setup_at(self, link: Link, t_s: float) -> LinkSetup:
+        """The configuration a message sent on ``link`` at ``t_s`` meets."""
+        setups = self.setups(link)
+        return setups[max(bisect_right([s for s, _ in setups], t_s) - 1, 0)][1]
+
+    def _set(self, link: Link, overrides: Mapping[str, Any]) -> None:
+        link.set_schedule(compiled_schedule(self.setups(link, overrides), self.period_s))
+        self.overrides[link.name] = dict(overrides)
 
     def execute(self, text: str, now_s: float | None = None) -> dict:
         try:
@@ -65,7 +87,7 @@ class FaultControl:
             }
         if isinstance(cmd, ClearFaults):
             for link in matched:
-                link.set_overrides({})
+                self._set(link, {})
             return {
                 "ok": True,
                 "command": "clear",
@@ -74,14 +96,14 @@ class FaultControl:
             }
         planned = []
         for link in matched:
-            merged = {**link.overrides, **cmd.changes}
-            for _, setup in link.setups(merged):
+            merged = {**self.overrides[link.name], **cmd.changes}
+            for _, setup in self.setups(link, merged):
                 problem = bound_problem(setup, self.network, self.period_s, link.name)
                 if problem:
                     raise FaultCommandError(problem)
             planned.append((link, merged))
         for link, merged in planned:
-            link.set_overrides(merged)
+            self._set(link, merged)
         changed = compact_changes(cmd.changes)
         return {
             "ok": True,
@@ -94,12 +116,14 @@ class FaultControl:
     def describe(self, link: Link, now_s: float | None = None) -> dict:
         """One link's configuration (command syntax), schedule and counters."""
         out: dict[str, Any] = {
-            "overrides": {n: compact(n, v) for n, v in link.overrides.items()},
-            "schedule": [{"from_s": start, **setup_dict(setup)} for start, setup in link.setups()],
+            "overrides": {n: compact(n, v) for n, v in self.overrides[link.name].items()},
+            "schedule": [
+                {"from_s": start, **setup_dict(setup)} for start, setup in self.setups(link)
+            ],
             "stats": link.stats.as_dict(),
         }
         if now_s is not None:
-            out["now"] = {"t_s": now_s, **setup_dict(link.setup_at(now_s))}
+            out["now"] = {"t_s": now_s, **setup_dict(self.setup_at(link, now_s))}
         return out
 
     def stats(self) -> dict[str, dict]:

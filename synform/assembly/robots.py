@@ -11,6 +11,7 @@ from synform.agents.clock import ClockEvent, SkewedClock
 from synform.agents.control.io_linearization import IoLinearizationParams
 from synform.agents.control.mpc import MpcParams
 from synform.agents.delay import DelayParams
+from synform.assembly.solver_cache import mpc_solver
 from synform.scenario.schema import Scenario
 
 
@@ -29,7 +30,6 @@ def mpc_params(scn: Scenario) -> MpcParams:
         a_w_max_radps2=c.a_w_max_radps2,
         solver=c.solver,
         max_iter=c.max_iter,
-        codegen=c.codegen,
     )
 
 
@@ -58,7 +58,19 @@ def agent_spec(scn: Scenario, rid: str) -> AgentSpec:
         mpc=mpc_params(scn),
         io=IoLinearizationParams(k1=scn.controller.k1, k2=scn.controller.k2),
         delay=delay_params(scn),
+        mpc_compiled=mpc_solver(mpc_params(scn), scn.controller.codegen)
+        if r.controller == "mpc"
+        else None,
     )
+
+
+def prebuild_solver(scn: Scenario) -> str | None:
+    """Fill the cache with ``scn``'s MPC solver (compiling it if it is not there yet), so
+    the processes that start next only load it; how it runs, or None without an MPC."""
+    if not any(r.controller == "mpc" for r in scn.robots.values()):
+        return None
+    compiled = mpc_solver(mpc_params(scn), scn.controller.codegen)
+    return compiled[1] if compiled else f"{scn.controller.solver} interpreted"
 
 
 def robot_clock(scn: Scenario, rid: str) -> SkewedClock:

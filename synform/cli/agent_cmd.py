@@ -13,13 +13,12 @@ from synform.cli.runtime_common import (
     connect_option,
     connect_timeout_option,
     fleet_option,
-    join_fleet,
-    process_overlay,
     runtime_errors,
     secrets_option,
     setup_logging,
 )
 from synform.runtime.agent_process import AgentProcess
+from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.security.acl import agent_process
 

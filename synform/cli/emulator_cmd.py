@@ -8,12 +8,8 @@ from pathlib import Path
 import click
 
 from synform.cli.common import config_errors, load, set_option
-from synform.cli.runtime_common import (
-    process_overlay,
-    runtime_errors,
-    secrets_option,
-    setup_logging,
-)
+from synform.cli.runtime_common import runtime_errors, secrets_option, setup_logging
+from synform.runtime.connect import process_overlay
 from synform.runtime.emulator_router import EmulatorRouter
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.transport import DEFAULT_ENDPOINT, Bus, check_endpoint

@@ -1,42 +1,47 @@
-"""``synform``: entry point; each subcommand lives in its own module."""
+"""``synform``: entry point; each subcommand lives in its own module, imported only when
+that subcommand runs (an agent process loads neither Rerun nor matplotlib)."""
 
 from __future__ import annotations
+
+import importlib
 
 import click
 
 from synform import __version__
-from synform.cli.agent_cmd import agent
-from synform.cli.bench_cmd import bench
-from synform.cli.deploy_cmd import deploy
-from synform.cli.emulator_cmd import emulator
-from synform.cli.fault_cmd import fault
-from synform.cli.monitor_cmd import monitor
-from synform.cli.report_cmd import report
-from synform.cli.sim_cmd import sim
-from synform.cli.solver_cmd import build_solver
-from synform.cli.study_cmd import study
-from synform.cli.up_cmd import up
-from synform.cli.world_cmd import world
+
+COMMANDS = {  # name -> "module:attribute" of its click command
+    "agent": "synform.cli.agent_cmd:agent",
+    "bench": "synform.cli.bench_cmd:bench",
+    "build-solver": "synform.cli.solver_cmd:build_solver",
+    "deploy": "synform.cli.deploy_cmd:deploy",
+    "emulator": "synform.cli.emulator_cmd:emulator",
+    "fault": "synform.cli.fault_cmd:fault",
+    "monitor": "synform.cli.monitor_cmd:monitor",
+    "report": "synform.cli.report_cmd:report",
+    "sim": "synform.cli.sim_cmd:sim",
+    "study": "synform.cli.study_cmd:study",
+    "up": "synform.cli.up_cmd:up",
+    "world": "synform.cli.world_cmd:world",
+}
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class LazyGroup(click.Group):
+    """A group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *COMMANDS})
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in COMMANDS and cmd_name not in self.commands:
+            module, attr = COMMANDS[cmd_name].split(":")
+            self.add_command(getattr(importlib.import_module(module), attr), cmd_name)
+        return super().get_command(ctx, cmd_name)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="synform")
 def cli() -> None:
     """Decentralized formation control under delay and asynchronous clocks."""
-
-
-cli.add_command(sim)
-cli.add_command(up)
-cli.add_command(emulator)
-cli.add_command(fault)
-cli.add_command(world)
-cli.add_command(agent)
-cli.add_command(monitor)
-cli.add_command(bench)
-cli.add_command(build_solver)
-cli.add_command(report)
-cli.add_command(study)
-cli.add_command(deploy)
 
 
 def main() -> None:

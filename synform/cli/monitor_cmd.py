@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import threading
 from pathlib import Path
@@ -16,8 +15,6 @@ from synform.cli.runtime_common import (
     connect_option,
     connect_timeout_option,
     fleet_option,
-    join_fleet,
-    process_overlay,
     runtime_errors,
     secrets_option,
     setup_logging,
@@ -25,21 +22,18 @@ from synform.cli.runtime_common import (
 from synform.observe.recording import FormationLogger, close_recording, open_recording
 from synform.observe.viewer import (
     ViewerError,
-    free_ports,
     grpc_url,
+    has_display,
     serve_web,
     spawn_native,
     web_url,
 )
+from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.monitor_process import Monitor
-from synform.runtime.realtime import die_with_parent, stop_on_signals
+from synform.runtime.realtime import die_with_parent, parent_death_signal, stop_on_signals
+from synform.runtime.transport import free_ports
 
 VIEWER_STOP_S = 5.0
-
-
-def has_display() -> bool:
-    """Whether a native window can open here (X11 or Wayland)."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _port(value: int | None) -> int:
@@ -103,7 +97,7 @@ def monitor(
         if web:
             grpc_port = _port(grpc_port)
             web_port = _port(web_port)
-            viewer = serve_web(grpc_port, web_port)
+            viewer = serve_web(grpc_port, web_port, on_start=parent_death_signal)
         elif spawn:
             grpc_port = _port(grpc_port)
             spawn_native(grpc_port)  # the user's window: it stays open after the monitor

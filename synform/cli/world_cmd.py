@@ -11,14 +11,13 @@ from synform.cli.runtime_common import (
     connect_option,
     connect_timeout_option,
     fleet_option,
-    join_fleet,
-    process_overlay,
     runtime_errors,
     secrets_option,
     setup_logging,
 )
 from synform.observe.run_folder import write_json, write_run
 from synform.observe.summary import summary_table
+from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.world_process import WorldProcess
 
@@ -30,6 +29,13 @@ from synform.runtime.world_process import WorldProcess
 @secrets_option
 @metrics_json_option
 @run_dir_option
+@click.option(
+    "--await",
+    "awaited",
+    multiple=True,
+    type=click.Choice(["monitor"]),
+    help="Also wait for this process's liveliness token before T = 0 (repeatable).",
+)
 @config_errors
 @runtime_errors
 def world(
@@ -39,6 +45,7 @@ def world(
     secrets_dir: Path | None,
     json_path: Path | None,
     out_dir: Path | None,
+    awaited: tuple[str, ...],
 ) -> None:
     """Own true time for the scenario the emulator serves: start when every robot is alive,
     stop after its duration_s, print the summary and write the metrics."""
@@ -52,7 +59,7 @@ def world(
         return  # stopped before the fleet was reached
     bus, scn, emulator_pid = joined
     with bus:
-        proc = WorldProcess(bus, scn, emulator_pid)
+        proc = WorldProcess(bus, scn, emulator_pid, awaited)
         rec = proc.run(stop)
         if rec is None:  # stopped before the end: a clean stop, but no metrics of a part
             return

@@ -30,7 +30,6 @@ robot's own skewed clock) on that robot's per-tick entities.
 from __future__ import annotations
 
 import math
-import re
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -38,6 +37,7 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
+from synform.messages import ROBOT_ID
 from synform.observe.report.geometry import reference_path
 from synform.observe.report.style import (
     ERROR_COLORS_HEX,
@@ -73,10 +73,7 @@ REFERENCE_RGBA = (200, 200, 200, 110)
 SYN_POINTS_MAX = 200  # map markers kept per follower
 
 
-LINK_COUNTERS = ("sent", "dropped", "delivered", "duplicated", "corrupted")  # emulator/stats
-
-
-ROBOT_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+PLOTTED_LINK_COUNTERS = ("sent", "dropped", "delivered", "duplicated", "corrupted")
 
 
 Pose = tuple[float, float, float]
@@ -396,7 +393,7 @@ class FormationLogger:
         s = self.stream
         self._at(t_s)
         for link, counters in stats.get("links", {}).items():
-            for kind in LINK_COUNTERS:
+            for kind in PLOTTED_LINK_COUNTERS:
                 path = _link_path(kind, link)
                 if path is not None and kind in counters:
                     receiver = link.partition("->")[2]

@@ -6,6 +6,8 @@ from collections.abc import Callable, Mapping
 
 from rich.table import Table
 
+from synform.network_emulator.link_stats import LINK_COUNTERS
+
 
 def _f(v: object, fmt: str = "{:.2f}") -> str:
     return "-" if v is None else fmt.format(v)
@@ -60,17 +62,7 @@ def summary_table(metrics: Mapping) -> Table:
     return t
 
 
-LINK_COLUMNS = (
-    "sent",
-    "delivered",
-    "dropped_partition",
-    "dropped_rate",
-    "dropped_loss",
-    "duplicated",
-    "corrupted",
-    "queued",
-    "beyond_dmax",
-)
+LINK_COLUMNS = tuple(c for c in LINK_COUNTERS if c != "dropped")  # its parts are shown
 
 
 def links_table(links: Mapping[str, Mapping]) -> Table | None:

@@ -4,15 +4,15 @@ and stopped by ``synform monitor`` and ``synform up --monitor``.
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import time
 import urllib.parse
+from collections.abc import Callable
 from pathlib import Path
 
 import rerun_cli
-
-from synform.runtime.realtime import parent_death_signal
 
 VIEWER_BIN = Path(rerun_cli.__file__).parent / "rerun"  # the binary, not the Python wrapper
 
@@ -51,16 +51,22 @@ class ViewerError(RuntimeError):
     """A viewer that could not be started (one line)."""
 
 
-def serve_web(grpc_port: int, web_port: int, log_path: Path | None = None) -> subprocess.Popen:
+def serve_web(
+    grpc_port: int,
+    web_port: int,
+    log_path: Path | None = None,
+    on_start: Callable[[], None] | None = None,
+) -> subprocess.Popen:
     """Start Rerun's web-viewer server on loopback only (``--bind``: ``rr.serve_grpc`` would
     listen on every interface); returns once its gRPC port accepts connections.
 
     It runs in a session of its own (a stop signal to the caller's group must not take it
-    away before the caller's last flush) and gets SIGTERM when the caller dies.
+    away before the caller's last flush); ``on_start`` runs in the child before the viewer
+    (the caller's way to tie it to its own life, e.g. a parent-death signal).
     """
     args = [str(VIEWER_BIN), "--serve-web", "--bind", LOOPBACK, "--port", str(grpc_port),
             "--web-viewer-port", str(web_port), "--server-memory-limit", "25%"]  # fmt: skip
-    return _start(args, grpc_port, log_path, detach=True, tied=True)
+    return _start(args, grpc_port, log_path, detach=True, on_start=on_start)
 
 
 def spawn_native(grpc_port: int, log_path: Path | None = None) -> subprocess.Popen:
@@ -68,17 +74,21 @@ def spawn_native(grpc_port: int, log_path: Path | None = None) -> subprocess.Pop
     detached (own session) and outlives the caller."""
     args = [str(VIEWER_BIN), "--bind", LOOPBACK, "--port", str(grpc_port),
             "--expect-data-soon", "--memory-limit", "25%"]  # fmt: skip
-    return _start(args, grpc_port, log_path, detach=True, tied=False)
+    return _start(args, grpc_port, log_path, detach=True)
 
 
 def _start(
-    args: list[str], port: int, log_path: Path | None, detach: bool, tied: bool
+    args: list[str],
+    port: int,
+    log_path: Path | None,
+    detach: bool,
+    on_start: Callable[[], None] | None = None,
 ) -> subprocess.Popen:
     out = log_path.open("ab") if log_path is not None else subprocess.DEVNULL
     try:
         proc = subprocess.Popen(
             args, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
-            start_new_session=detach, preexec_fn=parent_death_signal if tied else None,
+            start_new_session=detach, preexec_fn=on_start,
         )  # fmt: skip
     except OSError as exc:
         raise ViewerError(f"cannot start the Rerun viewer {VIEWER_BIN}: {exc}") from None
@@ -89,13 +99,6 @@ def _start(
     return proc
 
 
-def free_ports(n: int) -> list[int]:
-    """``n`` distinct loopback TCP ports free right now (for a viewer to listen on)."""
-    socks = [socket.socket() for _ in range(n)]
-    try:
-        for sock in socks:
-            sock.bind((LOOPBACK, 0))
-        return [sock.getsockname()[1] for sock in socks]
-    finally:
-        for sock in socks:
-            sock.close()
+def has_display() -> bool:
+    """Whether a native window can open here (X11 or Wayland)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))

@@ -1,6 +1,6 @@
 """``synform up --chaos``: inject a plan's process and clock faults into the running fleet.
 
-One thread walks the plan (``synform.chaos``) on the run's true time -- read from the
+One thread walks the plan (``synform.scenario.chaos_plan``) on the run's true time -- read from the
 world's pose publications (their ``t``; monitors may use it), extrapolated on this host's
 monotonic clock between them, so it keeps counting while the emulator or world is down:
 
@@ -61,7 +61,7 @@ class ChaosRunner:
         self._clock_pubs = {
             rid: bus.publisher(wire.key_clock_control(fleet, rid)) for rid in scn.robots
         }
-        self._decoders = decoders(fleet, scn)
+        self._decoders = decoders(fleet, list(scn.robots), scn.links)
         self._flood_pubs = {
             k: bus.publisher(k, express=False, droppable=True) for k in self._decoders
         }

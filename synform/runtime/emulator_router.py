@@ -8,7 +8,7 @@ returned delivery times (``network_emulator.scheduler``). Payloads are relayed b
 byte and never decoded, so no payload can crash it. It also serves the scenario on
 ``scenario``, publishes per-link stats and delivery precision on ``emulator/stats`` every
 second (and answers a query there with the current ones), and serves run-time fault
-commands on ``emulator/faults`` (``network_emulator.fault_commands``): a command is applied
+commands on ``emulator/faults`` (``synform.assembly.fault_control``): a command is applied
 under the same lock as every ``transmit``, so it holds for the next message sent; each
 change is logged and published on ``emulator/events`` (the world records it in the run's
 ``events.jsonl``).
@@ -59,7 +59,7 @@ class EmulatorRouter:
         # the next message, and counters are read whole.
         self._lock = threading.Lock()
         links = assembly.build_links(scn, self.seed)
-        self.faults = FaultControl(links, scn.network, scn.period_s)
+        self.faults = FaultControl(links, scn)
         self.fault_commands = {"applied": 0, "refused": 0}
         self._routes: dict[str, list[_Route]] = {}
         for (s, r), link in links.items():
@@ -77,7 +77,7 @@ class EmulatorRouter:
         bus.queryable(wire.key_scenario(fleet), self._on_scenario_query)
         bus.responder(wire.key_emulator_stats(fleet), lambda _: self._stats_payload())
         bus.responder(wire.key_emulator_faults(fleet), self._on_fault_command)
-        bus.subscribe(f"{wire.key_prefix(fleet)}/tx/**", self._on_tx)
+        bus.subscribe(wire.key_tx(fleet, "**"), self._on_tx)
         self._started = False
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(

@@ -3,7 +3,7 @@
 It subscribes to the world's pose publications (``world/pose/*``), the agents' telemetry
 (``telemetry/*``), their state messages before and after the emulator (``tx/*``,
 ``rx/*/*``: the per-link delay it sees), the emulator's statistics and every liveliness
-token, and logs them through :class:`~synform.rerun_log.FormationLogger`, the same entities
+token, and logs them through :class:`~synform.observe.recording.FormationLogger`, the same entities
 ``synform sim --record`` writes (``docs/monitoring.md``).
 
 Zenoh callbacks only enqueue ``(kind, key, payload, arrival)``; one thread (:meth:`Monitor.run`)
@@ -162,16 +162,16 @@ class Monitor:
         self._faults = deque(
             sorted(fault_window_events(scn.network, scn.duration_s), key=lambda e: e["t_s"])
         )
-        prefix = wire.key_prefix(scn.fleet)
+        prefix, fleet = wire.key_prefix(scn.fleet), scn.fleet
         for kind, key in (
-            ("pose", f"{prefix}/world/pose/*"),
-            ("telemetry", f"{prefix}/telemetry/*"),
-            ("stats", wire.key_emulator_stats(scn.fleet)),
-            ("tx", f"{prefix}/tx/*"),
-            ("rx", f"{prefix}/rx/*/*"),
+            ("pose", wire.key_pose(fleet, "*")),
+            ("telemetry", wire.key_telemetry(fleet, "*")),
+            ("stats", wire.key_emulator_stats(fleet)),
+            ("tx", wire.key_tx(fleet, "*")),
+            ("rx", wire.key_rx(fleet, "*", "*")),
         ):
             bus.subscribe(key, self._enqueuer(kind))
-        bus.watch_alive(f"{prefix}/alive/**", self._enqueue_alive)
+        bus.watch_alive(wire.key_alive(fleet, "**"), self._enqueue_alive)
         self._prefix_len = len(prefix) + 1
 
     # -- Zenoh threads: enqueue and return ----------------------------------------------------

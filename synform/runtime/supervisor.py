@@ -29,6 +29,8 @@ from synform.runtime.realtime import PARENT_ENV
 
 STOP_GRACE_S = 5.0
 
+EXIT_RUNTIME = 1  # the run itself failed (a router unreachable, a process lost)
+
 
 @dataclass
 class Child:

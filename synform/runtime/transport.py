@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import json
 import re
+import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -35,6 +36,23 @@ RequestHandler = Callable[[bytes], bytes]  # request payload -> the one reply
 AliveCallback = Callable[[str, bool], None]  # (token key, alive?)
 
 _log_ready = False
+
+
+def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
+    """``n`` distinct TCP ports on ``host`` that are free right now."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for sock in socks:
+            sock.bind((host, 0))
+        return [sock.getsockname()[1] for sock in socks]
+    finally:
+        for sock in socks:
+            sock.close()
+
+
+def free_endpoint(host: str = "127.0.0.1") -> str:
+    """A ``tcp/`` endpoint on ``host`` whose port is free right now."""
+    return f"tcp/{host}:{free_ports(1, host)[0]}"
 
 
 class TransportError(RuntimeError):

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from synform import wire
+from synform import assembly, wire
 from synform.messages import PoseMsg
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
@@ -50,26 +50,38 @@ def _pcts(values: list[float]) -> dict[str, float | None]:
 
 
 class WorldProcess:
-    def __init__(self, bus: Bus, scn: Scenario, emulator_pid: int | None = None) -> None:
+    """The world of one run. True time starts (T = 0) once every robot's agent is alive, and
+    every process named in ``awaited`` too (``up`` names its monitor, so a recording holds
+    the run from its first tick)."""
+
+    def __init__(
+        self,
+        bus: Bus,
+        scn: Scenario,
+        emulator_pid: int | None = None,
+        awaited: tuple[str, ...] = (),
+    ) -> None:
         self.bus = bus
         self.scn = scn
         self.emulator_pid = emulator_pid
-        self.gt = GroundTruth(scn)
+        self.gt = GroundTruth(assembly.run_spec(scn))
         self.drops = DropLog(log)
         self._lock = threading.Lock()
         self._t0: float | None = None  # monotonic time of T = 0
         self._alive: set[str] = set()
+        self._awaited = set(awaited)
         self._all_alive = threading.Event()
         fleet = scn.fleet
         self._pose_pubs = {
             rid: bus.publisher(wire.key_pose(fleet, rid), express=False, droppable=True)
             for rid in scn.robots
         }
-        prefix = wire.key_prefix(fleet)
-        bus.queryable(f"{prefix}/world/pose/*", self._on_pose_query)
-        bus.subscribe(f"{prefix}/world/cmd/*", self._on_cmd)
-        bus.subscribe(f"{prefix}/telemetry/*", self._on_telemetry)
-        bus.watch_alive(f"{prefix}/alive/agent/*", self._on_alive)
+        bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
+        bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
+        bus.subscribe(wire.key_telemetry(fleet, "*"), self._on_telemetry)
+        bus.watch_alive(wire.key_alive(fleet, "agent/*"), self._on_alive)
+        for name in awaited:
+            bus.watch_alive(wire.key_alive(fleet, name), self._on_awaited)
         bus.subscribe(wire.key_emulator_stats(fleet), self._on_emulator_stats)
         bus.subscribe(wire.key_emulator_events(fleet), self._on_fault_event)
         bus.subscribe(wire.key_chaos(fleet), self._on_chaos)
@@ -180,16 +192,25 @@ class WorldProcess:
                 self.gt.note(
                     self._now_locked(), "robot_alive" if alive else "robot_lost", robot=rid
                 )
-            if len(self._alive) == len(self.scn.robots):
-                self._all_alive.set()
+            self._check_all_alive()
         if self._t0 is not None and not alive:
             log.warning("robot %s is gone", rid)
+
+    def _on_awaited(self, key: str, alive: bool) -> None:
+        if alive:
+            with self._lock:
+                self._awaited.discard(wire.key_last(key))
+                self._check_all_alive()
+
+    def _check_all_alive(self) -> None:
+        if len(self._alive) == len(self.scn.robots) and not self._awaited:
+            self._all_alive.set()
 
     # -- the run ---------------------------------------------------------------------------
 
     def run(self, stop: threading.Event) -> RunRecord | None:
         """Wait for the fleet, run ``duration_s`` of true time; None if stopped first."""
-        log.info("waiting for robots %s", ", ".join(self.scn.robots))
+        log.info("waiting for robots %s", ", ".join([*self.scn.robots, *self._awaited]))
         while not self._all_alive.wait(0.1):
             if stop.is_set():
                 return None
@@ -226,7 +247,7 @@ class WorldProcess:
         pid) and ``runtime`` (per process: CPU, RSS, loop timing; see docs/protocol.md)."""
         scn = self.scn
         m = run_metrics(
-            scn,
+            self.gt.spec,
             "up",
             scn.seed,
             self.gt.duration_s,

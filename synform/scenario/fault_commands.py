@@ -6,7 +6,7 @@ One command per line, shell-style quoting (``docs/network.md``, "Run-time faults
     clear [PATTERN]                             back to the scenario's configuration
     show [PATTERN]                              configuration and counters per link
 
-FIELDs are the scenario's link fields (``synform.config.LINK_FIELDS``). A VALUE is TOML
+FIELDs are the scenario's link fields (``synform.scenario.network.LINK_FIELDS``). A VALUE is TOML
 (``0.3``, ``true``, ``{dist="normal", mean_s=0.2, std_s=0.05, max_s=1}``) or the compact
 form ``NAME:ARG:ARG...`` with the arguments in the order of the scenario's keys
 (``uniform:0:0.5``, ``gilbert_elliott:0.05:0.5:1:0``, rate ``20:1:0``); ``off`` switches a

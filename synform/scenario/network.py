@@ -21,6 +21,7 @@ from pydantic import (
     model_validator,
 )
 
+from synform.messages import ID_PATTERN
 from synform.scenario.delay_table import MAX_TABLE_SAMPLES, read_delay_table
 from synform.scenario.fields import Finite, NonNeg, Positive, _Strict
 
@@ -30,7 +31,7 @@ Probability = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 MIN_NORMAL_MASS = 1e-3  # a truncated normal must keep this much of its probability
 
 
-LINK_PATTERN = re.compile(r"^(\*|(\*|[A-Za-z0-9_-]{1,32})->(\*|[A-Za-z0-9_-]{1,32}))$")
+LINK_PATTERN = re.compile(rf"^(\*|(\*|{ID_PATTERN})->(\*|{ID_PATTERN}))$")
 
 
 class ConstantDelayCfg(_Strict):

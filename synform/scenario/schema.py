@@ -12,7 +12,7 @@ from pydantic import (
     model_validator,
 )
 
-from synform.messages import ROBOT_ID
+from synform.messages import ID_PATTERN, ROBOT_ID
 from synform.scenario.fields import Positive, _Strict
 from synform.scenario.network import DelayCfg, LinkSetup, NetworkCfg, bound_problem, pattern_matches
 from synform.scenario.robots import ControllerCfg, RobotCfg, SyncCfg
@@ -21,7 +21,7 @@ from synform.scenario.robots import ControllerCfg, RobotCfg, SyncCfg
 class Scenario(_Strict):
     name: str = "scenario"
     description: str = ""
-    fleet: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,32}$")] = "demo"
+    fleet: Annotated[str, Field(pattern=f"^{ID_PATTERN}$")] = "demo"
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     duration_s: Annotated[float, Field(gt=0.0, le=86_400.0)] = 60.0
     period_s: Annotated[float, Field(ge=1e-3, le=10.0)] = 0.1  # δ

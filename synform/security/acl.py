@@ -10,7 +10,8 @@ expressions under ``synform/<fleet>/`` (``docs/deployment.md``):
   declares its own liveliness token ``alive/agent/<r>``.
 - ``world`` alone puts and serves ``world/pose/*``; reads commands, telemetry, the
   emulator's statistics (also by query) and fault events; watches the agents' tokens.
-- ``monitor`` (and ``up``, the supervisor, which also declares ``alive/up``) only read.
+- ``monitor`` (and ``up``, the supervisor) only read, and declare their own tokens
+  ``alive/monitor`` and ``alive/up``.
 - ``emulator`` is the router: its own session is local to the router and not subject to
   the ACL, so nobody else needs (or gets) a right to put on ``rx/**``.
 
@@ -108,10 +109,10 @@ def grants(scn: Scenario) -> dict[str, tuple[Grant, ...]]:
             ),
             Grant("ask", (scenario, f"{p}/emulator/stats")),
             Grant("token", (f"{p}/alive/world",)),
-            Grant("watch", (f"{p}/alive/agent/*",)),
+            Grant("watch", (f"{p}/alive/agent/*", f"{p}/alive/monitor")),
             Grant("discover", (everything,)),
         ),
-        "monitor": readonly,
+        "monitor": (*readonly, Grant("token", (f"{p}/alive/monitor",))),
         # `up --chaos` injects live clock faults and tells the world what it injected.
         "up": (
             *readonly,

@@ -8,7 +8,6 @@ Same scenario and seed => the same numbers (solver timings aside).
 
 from __future__ import annotations
 
-import heapq
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,27 +16,22 @@ from synform import assembly
 from synform.agents.alg1_unified_control import UnifiedAgent
 from synform.agents.clock import SkewedClock, first_tick_mono
 from synform.messages import Received
-from synform.scenario.fault_commands import fault_window_events
 from synform.scenario.schema import Scenario
+from synform.sim.events import DELIVER, SAMPLE, TICK, EventQueue
 from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.world import World
 from synform.wire.control import decode_state, encode_state
 from synform.wire.fields import WireError
 
+
 # Event priorities at equal true times: deliveries, then ticks, then ground-truth samples.
-_DELIVER, _TICK, _SAMPLE = 0, 1, 2
-_NS = 1_000_000_000  # event times are integer nanoseconds: exact ties stay exact
-
-
-def _ns(t_s: float) -> int:
-    return round(t_s * _NS)
-
-
 @dataclass
 class SimResult:
     scenario: Scenario
+    spec: RunSpec
     seed: int
     duration_s: float
     ticks: dict[str, list[TickRecord]]
@@ -49,7 +43,7 @@ class SimResult:
     @property
     def metrics(self) -> dict:
         m = run_metrics(
-            self.scenario,
+            self.spec,
             "sim",
             self.seed,
             self.duration_s,
@@ -99,30 +93,20 @@ def simulate(
             followers=[f for (s, f) in scn.links if s == rid],
         )
     ticks: dict[str, list[TickRecord]] = {rid: [] for rid in order}
-    samples = new_samples(scn)
+    spec = assembly.run_spec(scn, duration_s)
+    samples = new_samples(spec)
     decode_errors: dict[str, int] = {rid: 0 for rid in order}
     events: list[dict] = []
 
-    heap: list[tuple[int, int, int, object]] = []
-    counter = 0
-
-    def push(t_s: float, prio: int, item: object) -> None:
-        nonlocal counter
-        heapq.heappush(heap, (_ns(t_s), prio, counter, item))
-        counter += 1
-
+    queue = EventQueue(duration_s)
+    push = queue.push
     for rid, rb in robots.items():
-        push(rb.tick_true_s(0), _TICK, (rid, 0))
+        push(rb.tick_true_s(0), TICK, (rid, 0))
     for k in range(grid_size(duration_s, period)):
-        push(k * period, _SAMPLE, k)
+        push(k * period, SAMPLE, k)
 
-    end_ns = _ns(duration_s)
-    while heap:
-        t_ns, prio, _, item = heapq.heappop(heap)
-        if t_ns > end_ns:
-            break
-        t = t_ns / _NS
-        if prio == _DELIVER:
+    for t, kind, item in queue:
+        if kind == DELIVER:
             receiver, payload = item  # type: ignore[misc]
             try:
                 msg = decode_state(payload)
@@ -131,7 +115,7 @@ def simulate(
                 continue
             rb = robots[receiver]
             rb.inbox.append(Received(msg, rb.clock.local(t)))
-        elif prio == _TICK:
+        elif kind == TICK:
             rid, step = item  # type: ignore[misc]
             rb = robots[rid]
             pose = world.pose_at(rid, t)
@@ -173,10 +157,10 @@ def simulate(
             payload = encode_state(res.message)
             for f in rb.followers:
                 for t_deliver, delivered in links[(rid, f)].transmit(t, payload):
-                    push(t_deliver, _DELIVER, (f, delivered))
-            push(rb.tick_true_s(step + 1), _TICK, (rid, step + 1))
+                    push(t_deliver, DELIVER, (f, delivered))
+            push(rb.tick_true_s(step + 1), TICK, (rid, step + 1))
         else:
-            record_sample(scn, world, samples, t)
+            record_sample(spec, world, samples, t)
             if progress is not None:
                 progress(t)
 
@@ -186,6 +170,6 @@ def simulate(
         c["decode_errors"] = decode_errors[rid]
         c["solver_failures"] = rb.agent.solver_failures
         counters[rid] = c
-    events = sorted(events + fault_window_events(scn.network, duration_s), key=lambda e: e["t_s"])
+    events = sorted(events + list(spec.fault_windows), key=lambda e: e["t_s"])
     link_stats = {link.name: link.stats.as_dict() for link in links.values()}
-    return SimResult(scn, seed, duration_s, ticks, samples, counters, events, link_stats)
+    return SimResult(scn, spec, seed, duration_s, ticks, samples, counters, events, link_stats)

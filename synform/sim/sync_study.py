@@ -25,7 +25,6 @@ Pure: no I/O, no wall clock; the same arguments give the same numbers.
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -39,6 +38,7 @@ from synform.messages import Received, StateMsg
 from synform.scenario.loading import scenario_from_dict
 from synform.scenario.overrides import apply_overrides
 from synform.scenario.schema import Scenario
+from synform.sim.events import DELIVER, TICK, EventQueue
 
 MODES = ("syn_point", "envelope", "buffer")
 PHASE_FROM_S = 10.0  # "phase error after 10 s": ticks at true time >= this
@@ -46,9 +46,6 @@ DRIFT_PPM = 100.0
 STEP_S = 5.0
 JUMP_AT_S = 12.0
 VIOLATION_FRACTION = 0.01
-
-_DELIVER, _TICK = 0, 1  # as in sim_world.simulator
-_NS = 1_000_000_000
 
 
 def base_scenario(overrides: Sequence[str] = ()) -> dict:
@@ -197,30 +194,20 @@ def run_trial(
     seq_shift = 0
     mono_of_seq: dict[int, float] = {}
 
-    heap: list[tuple[int, int, int, object]] = []
-    counter = 0
-
-    def push(t_s: float, prio: int, item: object) -> None:
-        nonlocal counter
-        heapq.heappush(heap, (round(t_s * _NS), prio, counter, item))
-        counter += 1
+    queue = EventQueue(scn.duration_s)
+    push = queue.push
 
     def tick_true(mono0: float, clock: SkewedClock, step: int) -> float:
         return clock.true_at_mono(mono0 + step * period)
 
-    push(tick_true(mono0_l, clock_l, 0), _TICK, (leader_id, 0))
-    push(tick_true(mono0_f, clock_f, 0), _TICK, (follower_id, 0))
+    push(tick_true(mono0_l, clock_l, 0), TICK, (leader_id, 0))
+    push(tick_true(mono0_f, clock_f, 0), TICK, (follower_id, 0))
     inbox: list[Received] = []
     ts: list[float] = []
     phases: list[float] = []
     locks: list[bool] = []
-    end_ns = round(scn.duration_s * _NS)
-    while heap:
-        t_ns, prio, _, item = heapq.heappop(heap)
-        if t_ns > end_ns:
-            break
-        t = t_ns / _NS
-        if prio == _DELIVER:
+    for t, kind, item in queue:
+        if kind == DELIVER:
             inbox.append(Received(item, clock_f.local(t)))  # type: ignore[arg-type]
             continue
         rid, step = item  # type: ignore[misc]
@@ -236,8 +223,8 @@ def run_trial(
                 mono_of_seq[seq] = mono
                 msg = StateMsg(leader_id, 0, seq, clock_l.local(t), period, traj)
                 for t_deliver, _ in link.transmit(t, b""):
-                    push(t_deliver, _DELIVER, msg)
-            push(tick_true(mono0_l, clock_l, step + 1), _TICK, (rid, step + 1))
+                    push(t_deliver, DELIVER, msg)
+            push(tick_true(mono0_l, clock_l, step + 1), TICK, (rid, step + 1))
             continue
         est = source.tick(step, clock_f.local(t), inbox)
         inbox = []
@@ -247,7 +234,7 @@ def run_trial(
         ts.append(t)
         phases.append(phase)
         locks.append(bool(est.sync is not None and est.sync.locked))
-        push(tick_true(mono0_f, clock_f, step + 1), _TICK, (rid, step + 1))
+        push(tick_true(mono0_f, clock_f, step + 1), TICK, (rid, step + 1))
     return Trace(np.array(ts), np.array(phases), np.array(locks), dict(source.counters))
 
 

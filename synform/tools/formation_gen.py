@@ -100,7 +100,7 @@ def tree_scenario(
     fleet: str = "scale",
     delay_mode: str = "envelope",
 ) -> dict[str, Any]:
-    """A raw scenario (validate with ``synform.config.scenario_from_dict``)."""
+    """A raw scenario (validate with ``synform.scenario.loading.scenario_from_dict``)."""
     if not 1 <= n_robots <= MAX_ROBOTS:
         raise ValueError(f"agents: {n_robots} is not in [1, {MAX_ROBOTS}]")
     if branching < 1:

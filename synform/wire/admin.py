@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from synform.network_emulator.link_stats import MAX_BINS
+from synform.network_emulator.link_stats import LINK_COUNTERS, MAX_BINS
 from synform.wire.fields import (
     MAX_LINKS,
     MAX_STATS_BYTES,
@@ -73,27 +73,13 @@ def encode_scenario(scenario: dict[str, Any], pid: int) -> bytes:
 
 
 def decode_scenario(payload: bytes) -> tuple[dict[str, Any], int]:
-    """The raw scenario (validate it with ``synform.config.scenario_from_dict``) and the pid
-    of the emulator that served it."""
+    """The raw scenario (validate it with ``synform.scenario.loading.scenario_from_dict``)
+    and the pid of the emulator that served it."""
     obj = _unpack(payload, "scenario")
     raw = obj.get("scenario")
     if not isinstance(raw, dict):
         raise WireError("scenario: expected a map")
     return raw, field_int(obj, "pid", 0, 2**32)
-
-
-LINK_COUNTERS = (
-    "sent",
-    "delivered",
-    "dropped",
-    "dropped_partition",
-    "dropped_rate",
-    "dropped_loss",
-    "duplicated",
-    "corrupted",
-    "queued",
-    "beyond_dmax",
-)
 
 
 def _nested(name: str, decode: Any, *args: Any) -> Any:

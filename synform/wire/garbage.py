@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import msgpack
@@ -14,7 +14,6 @@ import numpy as np
 
 from synform import wire
 from synform.messages import CommandMsg, PoseMsg, StateMsg, Telemetry
-from synform.scenario.schema import Scenario
 
 _HOSTILE: tuple[Any, ...] = (
     math.nan,
@@ -37,19 +36,21 @@ _HOSTILE: tuple[Any, ...] = (
 )
 
 
-def decoders(fleet: str, scn: Scenario) -> dict[str, Callable[[bytes], object]]:
+def decoders(
+    fleet: str, robots: Sequence[str], links: Iterable[tuple[str, str]]
+) -> dict[str, Callable[[bytes], object]]:
     """Every key of the fleet a process subscribes to, with the decoder that guards it."""
     out: dict[str, Callable[[bytes], object]] = {
         wire.key_chaos(fleet): wire.decode_chaos_event,
         wire.key_emulator_stats(fleet): wire.decode_emulator_stats,
     }
-    for rid in scn.robots:
+    for rid in robots:
         out[wire.key_tx(fleet, rid)] = wire.decode_state
         out[wire.key_cmd(fleet, rid)] = wire.decode_cmd
         out[wire.key_pose(fleet, rid)] = wire.decode_pose
         out[wire.key_telemetry(fleet, rid)] = wire.decode_telemetry
         out[wire.key_clock_control(fleet, rid)] = wire.decode_clock_fault
-    for s, r in scn.links:
+    for s, r in links:
         out[wire.key_rx(fleet, r, s)] = wire.decode_state
     return out
 

@@ -19,7 +19,6 @@ Both processes read the same ``CLOCK_MONOTONIC``. The machine is shared: numbers
 from __future__ import annotations
 
 import os
-import socket
 import struct
 import subprocess
 import sys
@@ -30,10 +29,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from synform import wire
-from synform.cli.runtime_common import fetch_scenario
+from synform.runtime.connect import fetch_scenario
 from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import sleep_until, tune_process
-from synform.runtime.transport import Bus
+from synform.runtime.transport import Bus, free_endpoint
 from synform.tools.bench.stats import summary_ms
 
 PAYLOAD_BYTES = 200  # about a state message with a short trajectory
@@ -53,12 +52,6 @@ leader = "leader"
 rho_m = 1.0
 phi_deg = 0.0
 """
-
-
-def _free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def _paced(rate_hz: float, duration_s: float, send: Callable[[int, float], None]) -> float:
@@ -110,7 +103,7 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
     with tempfile.TemporaryDirectory(prefix="synform-bench-") as tmp:
         path = Path(tmp) / "bench.toml"
         path.write_text(SCENARIO.format(delay_s=delay_s))
-        ep = _free_endpoint()
+        ep = free_endpoint()
         with (Path(tmp) / "emulator.log").open("w") as log:
             cmd = [sys.executable, "-m", "synform", "emulator", "--scenario", str(path)]
             proc = subprocess.Popen([*cmd, "--listen", ep], stdout=log, stderr=log)

@@ -15,6 +15,7 @@ import numpy as np
 
 from synform import assembly
 from synform.agents.alg1_unified_control import UnifiedAgent
+from synform.assembly.solver_cache import mpc_solver
 from synform.messages import Received
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim_world.world import World
@@ -25,7 +26,11 @@ def _closed_loop(solver: str, codegen: bool, steps: int) -> dict:
     scn = load_scenario(resolve_scenario("paper_4_1_circle"))
     specs = {rid: assembly.agent_spec(scn, rid) for rid in ("leader", "f1")}
     specs = {
-        rid: dataclasses.replace(s, mpc=dataclasses.replace(s.mpc, solver=solver, codegen=codegen))
+        rid: dataclasses.replace(
+            s,
+            mpc=(mpc := dataclasses.replace(s.mpc, solver=solver)),
+            mpc_compiled=mpc_solver(mpc, codegen),
+        )
         for rid, s in specs.items()
     }
     agents = {rid: UnifiedAgent(s, timer=time.perf_counter) for rid, s in specs.items()}

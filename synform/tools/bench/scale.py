@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -26,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from synform.cli.solver_cmd import prebuild_solver
+from synform import assembly
+from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import scenario_from_dict
 from synform.tools import formation_gen
 
@@ -34,12 +34,6 @@ UP_READY = "all processes up ("
 SAMPLE_AFTER_START_S = 2.0  # let every loop reach its pace before the first /proc reading
 SAMPLE_BEFORE_END_S = 1.0
 _TICK_HZ = os.sysconf("SC_CLK_TCK")
-
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def _proc_sample(pid: int) -> dict[str, float] | None:
@@ -206,7 +200,7 @@ def run(
     load = Path("/proc/loadavg").read_text().split()[:3]
     say("solver cache")
     t0 = time.perf_counter()
-    backend = prebuild_solver(scn)
+    backend = assembly.prebuild_solver(scn)
     prebuild_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory(prefix="synform-bench-scale-") as tmp:
         path = Path(tmp) / f"{raw['name']}.toml"

@@ -1,5 +1,8 @@
 """Compiled-solver cache: CasADi-generated C, compiled once, reused by every process.
 
+Compilation runs here, in the shells' assembly step, before any controller is built: the
+core only receives the compiled function (``MpcController(compiled=...)``).
+
 The key is a hash of the generated C source, the CasADi version and the compiler, so a
 different problem structure, option or CasADi release gets its own binary. Builds go to a
 temporary file and are renamed into place, so concurrent processes never load half a
@@ -8,6 +11,7 @@ library. Without a C compiler the interpreted solver is used (and the reason is 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -16,6 +20,8 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+
+from synform.agents.control.mpc import MpcParams, nlp_solver
 
 CC = os.environ.get("CC", "gcc")
 CFLAGS = ("-O2", "-fPIC", "-shared")
@@ -34,12 +40,7 @@ def _source(fn: ca.Function, workdir: Path) -> Path:
     name = f"{fn.name()}_gen.c"
     cg = ca.CodeGenerator(name, {"with_header": False})
     cg.add(fn)
-    cwd = os.getcwd()
-    try:  # CodeGenerator writes into the current directory
-        os.chdir(workdir)
-        cg.generate()
-    finally:
-        os.chdir(cwd)
+    cg.generate(f"{workdir}{os.sep}")  # the prefix is the folder: no chdir in a threaded process
     return workdir / name
 
 
@@ -68,3 +69,13 @@ def compiled(fn: ca.Function) -> tuple[ca.Function, str]:
                 return fn, f"interpreted ({CC} failed: {res.stderr.strip()[:200]})"
             os.replace(tmp_lib, lib)
     return ca.external(fn.name(), str(lib)), f"compiled ({lib})"
+
+
+@functools.lru_cache(maxsize=8)
+def mpc_solver(params: MpcParams, codegen: bool) -> tuple[ca.Function, str] | None:
+    """What ``MpcController(params, compiled=...)`` takes: the compiled SQP solver from the
+    cache (compiled now if it is not there yet), or None to run it interpreted."""
+    if not codegen or params.solver != "sqp":
+        return None
+    solver, how = compiled(nlp_solver(params))
+    return solver, f"{params.solver} {how}"

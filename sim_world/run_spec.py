@@ -1,0 +1,47 @@
+"""What the world and the metrics know of a run, as plain values (built by the assembly)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot as the world sees it: where it starts, whom it follows and where (eq. 5)."""
+
+    pose: tuple[float, float, float]  # initial (x [m], y [m], θ [rad])
+    leader: str | None = None  # None: the root
+    rho_m: float = 0.0  # ρ_d
+    phi_rad: float = 0.0  # φ_d
+    controller: str = "mpc"
+    delay_mode: str = "none"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """A run: its robots (every leader before its followers), timing, the settle rule and the
+    actuator bounds the world's watchdog brakes within."""
+
+    name: str
+    period_s: float  # δ
+    duration_s: float
+    robots: Mapping[str, RobotSpec]
+    settle_threshold_m: float = 0.1
+    steady_window_s: float = 10.0
+    a_v_max_mps2: float = 5.0
+    a_w_max_radps2: float = 5.0
+    fault_windows: tuple[Mapping[str, object], ...] = ()  # the scenario's link fault windows
+    _order: tuple[str, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_order", tuple(self.robots))
+
+    def order(self) -> list[str]:
+        """Robot ids, leaders before their followers."""
+        return list(self._order)
+
+    @property
+    def links(self) -> list[tuple[str, str]]:
+        """Directed links (leader, follower) of the formation tree, in robot order."""
+        return [(r.leader, rid) for rid, r in self.robots.items() if r.leader is not None]

@@ -1,0 +1,35 @@
+"""Scenario -> what the world and the metrics know of a run (:class:`RunSpec`)."""
+
+from __future__ import annotations
+
+from synform.assembly.robots import initial_pose
+from synform.scenario.fault_commands import fault_window_events
+from synform.scenario.schema import Scenario
+from synform.sim_world.run_spec import RobotSpec, RunSpec
+
+
+def run_spec(scn: Scenario, duration_s: float | None = None) -> RunSpec:
+    """The run of ``scn`` (for ``duration_s``, default the scenario's)."""
+    duration_s = scn.duration_s if duration_s is None else duration_s
+    robots = {}
+    for rid in scn.order():
+        r = scn.robots[rid]
+        robots[rid] = RobotSpec(
+            pose=initial_pose(scn, rid),
+            leader=r.leader,
+            rho_m=r.rho_m or 0.0,
+            phi_rad=r.phi_rad,
+            controller=r.controller,
+            delay_mode=r.delay_mode,
+        )
+    return RunSpec(
+        name=scn.name,
+        period_s=scn.period_s,
+        duration_s=duration_s,
+        robots=robots,
+        settle_threshold_m=scn.settle_threshold_m,
+        steady_window_s=scn.steady_window_s,
+        a_v_max_mps2=scn.controller.a_v_max_mps2,
+        a_w_max_radps2=scn.controller.a_w_max_radps2,
+        fault_windows=tuple(fault_window_events(scn.network, duration_s)),
+    )

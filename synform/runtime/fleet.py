@@ -1,0 +1,278 @@
+"""``synform up``'s orchestration: the whole distributed system on this machine, one OS
+process each.
+
+emulator (the router) + world + one agent per robot, started as separate interpreters,
+watched through their liveliness tokens, shown live from their telemetry, and stopped
+cleanly at the end of the run, on Ctrl-C or SIGTERM, or when any of them dies (reported by
+name). The world writes the same metrics JSON and run folder as ``synform sim``.
+
+With ``secure`` every process logs in with its own credentials and the router enforces
+the least-privilege ACL (``synform.security``): fresh ones are written to a private
+temporary folder (0700) and deleted when the run ends, or ``secrets_dir`` uses a folder
+from ``synform deploy secrets`` (kept).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import tempfile
+import time
+from contextlib import nullcontext
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.live import Live
+
+from synform import assembly, wire
+from synform.observe.live_status import LiveStatus, runtime_table
+from synform.observe.summary import summary_table
+from synform.observe.viewer import has_display, web_url
+from synform.runtime.chaos_injector import ChaosRunner
+from synform.runtime.connect import login_refused
+from synform.runtime.supervisor import EXIT_RUNTIME, Child, Supervisor
+from synform.runtime.transport import Bus, TransportError, free_ports
+from synform.scenario.chaos_plan import ChaosPlan
+from synform.scenario.schema import Scenario
+from synform.security.credentials import SecurityError, load_overlays, write_secrets
+
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+LOG_EVERY_S = 10.0  # status line period without a terminal
+
+
+class _Stop:
+    """Which stop signal arrived, if any (handlers only record; the loop decides)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        for s in EXIT_SIGNAL:
+            signal.signal(s, self._handler)
+
+    def _handler(self, signum: int, frame: object) -> None:
+        self.signum = signum
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+
+def _died(child: Child) -> str:
+    tail = child.log_tail()
+    where = f"\n{tail}\n(log: {child.log_path})" if tail else f" (log: {child.log_path})"
+    return f"{child.name} (pid {child.pid}) {child.describe_exit()}{where}"
+
+
+@dataclass
+class FleetRun:
+    """One ``synform up`` run: what to start and how to watch it."""
+
+    scenario_path: Path  # the emulator's scenario file
+    scenario: Scenario  # ``scenario_path`` with ``overrides``, validated
+    endpoint: str  # the router's listen endpoint
+    overrides: list[str] = field(default_factory=list)
+    json_path: Path | None = None
+    out_dir: Path | None = None
+    start_timeout_s: float = 90.0
+    quiet: bool = False
+    monitor: bool = False
+    record_path: Path | None = None
+    secure: bool = False
+    secrets_dir: Path | None = None
+    plan: ChaosPlan | None = None
+
+
+class FleetConfigError(ValueError):
+    """A run that cannot start (its credentials folder, say); one line."""
+
+
+def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
+    """Start, watch and stop every process of ``run``; the exit code (0: the world finished).
+
+    Raises :class:`FleetConfigError` before starting anything if the run cannot start.
+    """
+    scn = run.scenario
+    # Compile the MPC into the shared cache now, once: N agents starting on an empty
+    # cache would otherwise each run the C compiler (seconds each) at the same time.
+    assembly.prebuild_solver(scn)
+    stop = _Stop()
+    tmp = Path(tempfile.mkdtemp(prefix="synform-up-"))  # kept if the run fails: its logs
+    secrets_dir = run.secrets_dir
+    fresh = run.secure and secrets_dir is None  # credentials of this run only: deleted at its end
+    if fresh:
+        secrets_dir = tmp / "secrets"  # mkdtemp made tmp 0700; the folder is 0700 too
+    overlay = None
+    if secrets_dir is not None:
+        try:
+            if fresh:
+                write_secrets(scn, secrets_dir)
+            overlay = load_overlays(scn, secrets_dir)["up"]
+        except SecurityError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise FleetConfigError(f"--secrets: {exc}") from None
+    out_dir, record_path, endpoint = run.out_dir, run.record_path, run.endpoint
+    logins = ["--secrets", str(secrets_dir)] if secrets_dir is not None else []
+    logs_dir = (out_dir / "logs") if out_dir is not None else tmp / "logs"
+    metrics_path = run.json_path or tmp / "metrics.json"
+    sup = Supervisor(logs_dir)
+    fleet = ["--fleet", scn.fleet]
+    set_args = [a for s in run.overrides for a in ("--set", s)]
+    code = EXIT_RUNTIME
+    try:
+        # Every child is spawned before this process opens a Zenoh session.
+        sup.spawn("emulator", ["emulator", "--scenario", str(run.scenario_path),
+                               *set_args, "--listen", endpoint, *logins])  # fmt: skip
+        if run.monitor and record_path is None and out_dir is not None:
+            record_path = out_dir / "run.rrd"
+        watched = run.monitor or record_path is not None
+        world_args = ["world", "--connect", endpoint, *fleet, *logins, "--json", str(metrics_path)]
+        world_args += ["--out", str(out_dir)] if out_dir else []
+        sup.spawn("world", world_args + (["--await", "monitor"] if watched else []))
+        for rid in scn.order():
+            sup.spawn(rid, ["agent", "--robot", rid, "--connect", endpoint, *fleet, *logins])
+        viewer_url = None
+        if watched:
+            monitor_args, viewer_url = _monitor_args(run.monitor, record_path)
+            monitor_cmd = ["monitor", "--connect", endpoint, *fleet, *logins, *monitor_args]
+            sup.spawn("monitor", monitor_cmd)
+        code = _supervise(
+            sup, scn, endpoint, stop, run.start_timeout_s, run.quiet, overlay, console, err_console,
+            viewer_url, run.plan,
+        )  # fmt: skip
+    finally:
+        sup.stop_all()
+        if fresh:
+            shutil.rmtree(tmp / "secrets", ignore_errors=True)
+    # Every child stopped by us must have stopped cleanly (SIGTERM before its handler was
+    # installed counts as clean); the first failure was reported already.
+    first = sup.first_failure
+    for c in sup.children.values():
+        if c is not first and c.returncode not in (0, -signal.SIGTERM) and not c.chaos_killed:
+            err_console.print(f"[yellow]synform up:[/] {_died(c)}", highlight=False)
+            code = code or EXIT_RUNTIME
+    if code == 0:
+        metrics = json.loads(metrics_path.read_text())
+        console.print(summary_table(metrics))
+        console.print(runtime_table(metrics))
+        if out_dir is not None:
+            console.print(f"run folder: {out_dir}")
+        if record_path is not None:
+            console.print(f"recording: {record_path}")
+    if code == 0 or out_dir is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return code
+
+
+def _error(err_console: Console, message: str) -> int:
+    err_console.print(f"[bold red]synform up:[/] {message}", highlight=False)
+    return EXIT_RUNTIME
+
+
+def _monitor_args(live: bool, record_path: Path | None) -> tuple[list[str], str | None]:
+    """The monitor's viewer and file options, and the web viewer's URL if it serves one."""
+    args = ["--save", str(record_path)] if record_path is not None else []
+    if not live:
+        return args, None
+    if has_display():
+        return [*args, "--spawn"], None
+    grpc_port, web_port = free_ports(2)
+    args += ["--web", "--grpc-port", str(grpc_port), "--web-port", str(web_port)]
+    return args, web_url(web_port, grpc_port)
+
+
+def _supervise(
+    sup: Supervisor,
+    scn: Scenario,
+    endpoint: str,
+    stop: _Stop,
+    start_timeout_s: float,
+    quiet: bool,
+    overlay: dict[str, Any] | None,
+    console: Console,
+    err_console: Console,
+    viewer_url: str | None = None,
+    plan: ChaosPlan | None = None,
+) -> int:
+    """Watch the run to its end (logged in with ``overlay``'s credentials); the exit code."""
+    failed = sup.unexpected_exit
+    try:
+        bus = Bus.client(
+            [endpoint], start_timeout_s, give_up=lambda: bool(stop or failed()),
+            overlay=overlay, refused=login_refused(overlay),
+        )  # fmt: skip
+    except TransportError as exc:
+        if stop:
+            return EXIT_SIGNAL[stop.signum]
+        dead = failed()
+        return _error(err_console, _died(dead) if dead else str(exc))
+    status = LiveStatus(scn.order())
+    with bus:
+        bus.watch_alive(wire.key_alive(scn.fleet, "**"), status.on_alive)
+        if not quiet:  # decoding every robot's telemetry costs CPU only the display needs
+            bus.subscribe(wire.key_telemetry(scn.fleet, "*"), status.on_telemetry)
+            bus.subscribe(wire.key_emulator_stats(scn.fleet), status.on_emulator_stats)
+        bus.token(wire.key_alive(scn.fleet, "up"))
+        want = {"emulator", "world", *(f"agent/{r}" for r in scn.robots)}
+        if "monitor" in sup.children:
+            want.add("monitor")
+        deadline = time.monotonic() + start_timeout_s
+        while not want <= status.alive:
+            if stop:
+                return EXIT_SIGNAL[stop.signum]
+            if (dead := failed()) is not None:
+                return _error(err_console, _died(dead))
+            if time.monotonic() > deadline:
+                missing = ", ".join(sorted(want - status.alive))
+                return _error(err_console, f"not up within {start_timeout_s:g} s: {missing}")
+            time.sleep(0.05)
+        pids = ", ".join(f"{n} {p}" for n, p in sup.pids().items())
+        err_console.print(f"synform up: {scn.name}: all processes up ({pids})", highlight=False)
+        if viewer_url is not None:
+            line = f"synform up: web viewer: {viewer_url}"
+            err_console.print(line, highlight=False, soft_wrap=True)
+        runner = None if plan is None else ChaosRunner(plan, scn, sup, bus, status.is_alive)
+        try:
+            if runner is not None:
+                runner.start()
+            return _watch(sup, scn, stop, quiet, status, console, err_console)
+        finally:
+            if runner is not None:
+                runner.stop()
+
+
+def _watch(
+    sup: Supervisor,
+    scn: Scenario,
+    stop: _Stop,
+    quiet: bool,
+    status: LiveStatus,
+    console: Console,
+    err_console: Console,
+) -> int:
+    """From every process up to the end of the run; the exit code."""
+    failed = sup.unexpected_exit
+    started = time.monotonic()
+    next_line_s = LOG_EVERY_S
+    live = (
+        Live(console=console, refresh_per_second=4, transient=True)
+        if console.is_terminal and not quiet
+        else nullcontext()
+    )
+    with live:
+        while True:
+            if stop:
+                return EXIT_SIGNAL[stop.signum]
+            world = sup.children["world"]
+            if world.returncode == 0:
+                return 0
+            if (dead := failed()) is not None:
+                return _error(err_console, f"{_died(dead)}\nstopping every other process")
+            sup.service()
+            elapsed = time.monotonic() - started
+            if isinstance(live, Live):
+                live.update(status.table(f"{scn.name}: {elapsed:.0f} / {scn.duration_s:g} s"))
+            elif not quiet and elapsed >= next_line_s:
+                err_console.print(f"synform up: {elapsed:.0f} s: {status.line()}", highlight=False)
+                next_line_s += LOG_EVERY_S
+            time.sleep(0.1)
