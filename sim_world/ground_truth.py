@@ -120,6 +120,11 @@ class GroundTruth:
         self.advance(t_s)
         return self.world.pose_at(rid, t_s)
 
+    def pose_ahead(self, rid: str, t_s: float) -> tuple[float, float, float]:
+        """The pose at a future ``t_s`` under the command held now: the pose :meth:`pose`
+        will return then, unless a command or the watchdog changes it before."""
+        return self.world.pose_at(rid, max(t_s, self.now_s))
+
     def command(self, cmd: CommandMsg, t_s: float) -> str | None:
         """Apply ``cmd`` from ``t_s`` on; None, or why it was dropped."""
         rid = cmd.robot

@@ -46,6 +46,9 @@ class CommandMsg:
     step: int  # the sampling instant it was computed at (= the seq of that tick's message)
     v_mps: float
     w_radps: float
+    # True seconds from sending to the sender's next sampling instant: the world answers
+    # with the robot's pose there (``PoseMsg.step`` = step + 1). None: no pose wanted.
+    next_in_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +60,7 @@ class PoseMsg:
     y_m: float
     theta_rad: float
     t_s: float  # the world's true time: for monitors only, never for control
+    step: int | None = None  # a pose delivered ahead: the sampling instant it is for
 
 
 @dataclass(frozen=True, slots=True)

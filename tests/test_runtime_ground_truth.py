@@ -39,6 +39,15 @@ def test_a_command_moves_the_robot_from_its_arrival_on() -> None:
     assert x == pytest.approx(0.5) and y == pytest.approx(0.0) and th == pytest.approx(0.0)
 
 
+def test_a_pose_delivered_ahead_is_the_pose_the_world_has_then() -> None:
+    gt = GroundTruth(assembly.run_spec(SCN))
+    gt.command(CommandMsg("leader", 1, 0, 1.0, 0.5), 0.2)
+    ahead = gt.pose_ahead("leader", 0.3)
+    gt.advance(0.25)  # grid samples in between change nothing
+    assert gt.pose("leader", 0.3) == ahead
+    assert ahead != gt.pose("leader", 0.31)
+
+
 def test_grid_samples_keep_the_motion_they_had_at_their_time() -> None:
     gt = GroundTruth(assembly.run_spec(SCN))
     gt.command(CommandMsg("leader", 1, 0, 1.0, 0.0), 0.0)

@@ -49,6 +49,10 @@ def test_every_payload_round_trips() -> None:
     assert wire.decode_cmd(wire.encode_cmd(cmd)) == cmd
     pose = PoseMsg("f2", 1.0, -2.0, 0.5, 12.3)
     assert wire.decode_pose(wire.encode_pose(pose)) == pose
+    asking = CommandMsg("leader", 1, 5, 1.5, 0.1, next_in_s=0.098)
+    assert wire.decode_cmd(wire.encode_cmd(asking)) == asking
+    ahead = PoseMsg("f2", 1.0, -2.0, 0.5, 12.3, step=6)
+    assert wire.decode_pose(wire.encode_pose(ahead)) == ahead
     assert wire.decode_telemetry(wire.encode_telemetry(TEL)) == TEL
 
 
@@ -89,6 +93,14 @@ def test_scenario_travels_whole() -> None:
         ({"robot": "a", "epoch": 0, "step": True, "vel": 0.0, "omega": 0.0}, "step"),
         ({"robot": "", "epoch": 0, "step": 1, "vel": 0.0, "omega": 0.0}, "robot"),
         ({"robot": "a", "epoch": 0, "step": 1, "vel": "1", "omega": 0.0}, "vel"),
+        (
+            {"robot": "a", "epoch": 0, "step": 1, "vel": 0.0, "omega": 0.0, "next_in": -0.1},
+            "next_in",
+        ),
+        (
+            {"robot": "a", "epoch": 0, "step": 1, "vel": 0.0, "omega": 0.0, "next_in": math.inf},
+            "next_in",
+        ),
     ],
 )
 def test_bad_commands_are_refused_naming_the_field(body: dict, field: str) -> None:

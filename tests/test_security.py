@@ -56,12 +56,14 @@ def test_each_agent_puts_only_on_its_own_keys(scn: Scenario) -> None:
         assert subs == {
             f"synform/lab/rx/{rid}/**",
             wire.key_pose(fl, rid),
+            wire.key_pose_next(fl, rid),
             wire.key_clock_control(fl, rid),
         }
         received = allowed(acl, f"agent/{rid}", "egress", "put")
         for other in scn.robots:
             assert includes(received, wire.key_rx(fl, rid, other))
             assert includes(received, wire.key_pose(fl, other)) == (other == rid)
+            assert includes(received, wire.key_pose_next(fl, other)) == (other == rid)
             if other != rid:
                 assert not includes(received, wire.key_rx(fl, other, rid))
 
@@ -74,6 +76,7 @@ def test_only_the_world_publishes_poses_and_nobody_but_the_router_publishes_rx(
         puts = allowed(acl, user, "ingress", "put") | allowed(acl, user, "ingress", "reply")
         assert not any(includes(puts, wire.key_rx(fl, r, s)) for s, r in scn.links)
         assert includes(puts, wire.key_pose(fl, "f1")) == (user == "world")
+        assert includes(puts, wire.key_pose_next(fl, "f1")) == (user == "world")
         assert (allowed(acl, user, "ingress", "declare_queryable") != set()) == (user == "world")
     assert allowed(acl, "monitor", "ingress", "put") == set()
     # `up` only injects chaos: live clock faults and the record of what it injected.

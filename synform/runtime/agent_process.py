@@ -9,16 +9,20 @@ it samples when its wall clock crosses a multiple of δ (``first_tick_mono``), t
 of its *oscillator*, so drift changes its real period. It never reads another process's
 clock or Zenoh's timestamps; other robots' time reaches it only as ``seq`` and ``stime``.
 
-Each sampling instant: fresh pose (a query answered by the world) -> the messages that
-arrived since the previous instant -> ``UnifiedAgent.tick`` -> command to the world,
-predicted trajectory to ``tx/<self>``, telemetry. Zenoh callbacks only validate and
-enqueue (bounded inbox); the loop decides. Until a pose arrives it holds still (it has
-sent no command, so the world keeps it at rest); a pose that does not come in time later
-skips that instant's core tick and leaves the previous command applied -- for up to
-``BLIND_TICKS`` instants in a row; after that (the world is gone or unreachable) it sends
-the safe stop (decelerate within bounds) until poses return. Either way the leader source
-still takes its messages every instant (``UnifiedAgent.tick_without_pose``), so its buffer
-stays aligned through an outage of the world or the router.
+Each sampling instant: fresh pose -> the messages that arrived since the previous instant
+-> ``UnifiedAgent.tick`` -> command to the world, predicted trajectory to ``tx/<self>``,
+telemetry. The command says how far away the next instant is (``next_in_s``), and the world
+answers with the pose there (``world/pose_next/<self>``), so the next instant finds its
+pose waiting; only when none is waiting for that very instant (the first one, after a
+skipped instant or a lost reply) does the agent query the world (``pose_queries``). Zenoh
+callbacks only validate and enqueue (bounded inbox); the loop decides. Until a pose arrives
+it holds still (it has sent no command, so the world keeps it at rest); a pose that does
+not come in time later skips that instant's core tick and leaves the previous command
+applied -- for up to ``BLIND_TICKS`` instants in a row; after that (the world is gone or
+unreachable) it sends the safe stop (decelerate within bounds) until poses return. Either
+way the leader source still takes its messages every instant
+(``UnifiedAgent.tick_without_pose``), so its buffer stays aligned through an outage of the
+world or the router.
 
 Live clock faults (``control/clock/<self>``, from ``synform up --chaos``) become a clock
 event at the next instant's true time: a wall-clock step changes only ``local`` (stime),
@@ -86,6 +90,9 @@ class AgentProcess:
         self._usage = usage()
         self._blind = 0  # instants in a row without a pose
         self._clock_faults: deque[tuple[float, float | None]] = deque()
+        # (step, pose) the world delivered ahead for that instant (one slot, GIL-atomic)
+        self._ahead: tuple[int, tuple[float, float, float]] | None = None
+        self.pose_queries = 0
         fleet = scn.fleet
         self._pose_timeout_s = min(0.02, self.period_s / 2)
         self._pose = bus.querier(wire.key_pose(fleet, rid), self._pose_timeout_s)
@@ -95,6 +102,7 @@ class AgentProcess:
         self._started = threading.Event()
         self._start_lock = threading.Lock()
         bus.subscribe(f"{wire.key_prefix(fleet)}/rx/{rid}/*", self._on_rx)
+        bus.subscribe(wire.key_pose_next(fleet, rid), self._on_pose_ahead)
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(wire.key_pose(fleet, rid), self._on_pose_published)
         bus.subscribe(wire.key_clock_control(fleet, rid), self._on_clock_fault)
@@ -160,6 +168,23 @@ class AgentProcess:
             self.drops.drop("pose_wrong_robot", key)
         return None
 
+    def _on_pose_ahead(self, key: str, payload: bytes) -> None:
+        p = self.drops.decoded(
+            key, payload, wire.decode_pose, lambda p: p.robot, "pose_malformed", "pose_wrong_robot"
+        )
+        if p is not None and p.step is not None:
+            self._ahead = (p.step, (p.x_m, p.y_m, p.theta_rad))
+
+    def _pose_for(self, step: int) -> tuple[tuple[float, float, float] | None, float | None]:
+        """The pose of instant ``step``, and the query's round trip in ms if it took one."""
+        ahead = self._ahead
+        if ahead is not None and ahead[0] == step:
+            return ahead[1], None
+        self.pose_queries += 1
+        q0 = time.monotonic()
+        pose = self._fetch_pose()
+        return pose, 1e3 * (time.monotonic() - q0)
+
     def _start(self, at_mono_s: float) -> None:
         """T = 0: the first sign of the world (the first of its pose publications or a
         pose reply; whichever comes first)."""
@@ -212,20 +237,21 @@ class AgentProcess:
             due_s = self._instant_s(mono0, step)
             # No spinning: a hundred agents share two cores (tens of µs later, for no CPU).
             woke_s = sleep_until(self._t0 + due_s, spin_s=0.0) - self._t0
-            self._tick(step, woke_s, woke_s - due_s)
+            next_s = self._instant_s(mono0, step + 1)
+            self._tick(step, woke_s, woke_s - due_s, next_s)
             done_s = self._true_s()
-            if done_s > self._instant_s(mono0, step + 1):
+            if done_s > next_s:
                 self.deadline_misses += 1
             step += 1
             while self._instant_s(mono0, step + 1) <= done_s:  # a whole period behind
                 step += 1
                 self.skipped_ticks += 1
 
-    def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
+    def _tick(self, step: int, woke_s: float, jitter_s: float, next_s: float) -> None:
+        """Instant ``step`` (woken at true time ``woke_s``); the next one is due at
+        ``next_s``."""
         local_s = self.clock.local(woke_s)
-        q0 = time.monotonic()
-        pose = self._fetch_pose()
-        rtt_ms = 1e3 * (time.monotonic() - q0)
+        pose, rtt_ms = self._pose_for(step)
         if pose is None:
             self.drops.drop("pose_timeouts")
             self._blind += 1
@@ -233,15 +259,19 @@ class AgentProcess:
             est = self.core.tick_without_pose(step, local_s, self._drain(), brake)
             if brake:
                 v, w = self.core.velocity
-                self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
+                self._command(step, v, w, next_s)
             self._report(step, local_s, jitter_s, woke_s, None, None, est)
             return
         self._blind = 0
         res = self.core.tick(step, local_s, pose, self._drain())
-        cmd = CommandMsg(self.rid, self.core.epoch, step, *res.command)
-        self._cmd.put(wire.encode_cmd(cmd))
+        self._command(step, *res.command, next_s)
         self._tx.put(wire.encode_state(res.message))
         self._report(step, local_s, jitter_s, woke_s, rtt_ms, res)
+
+    def _command(self, step: int, v: float, w: float, next_s: float) -> None:
+        """The command of instant ``step``, asking for the pose at ``next_s``."""
+        next_in_s = max(next_s - self._true_s(), 0.0)
+        self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w, next_in_s)))
 
     def _blind_command(self) -> tuple[float, float]:
         return self.core.velocity if self._blind > BLIND_TICKS else (0.0, 0.0)
@@ -264,6 +294,7 @@ class AgentProcess:
             "decode_errors": 0,
             **self.drops.counts,
             "solver_failures": self.core.solver_failures,
+            "pose_queries": self.pose_queries,
         }
         if self._reports % USAGE_EVERY_REPORTS == 0:
             self._usage = usage()

@@ -5,7 +5,10 @@ has declared itself alive (the run starts then; before it, pose queries get no r
 agents hold still). Commands (``world/cmd/<robot>``) take effect when they arrive, under
 zero-order hold (``sim_world.world.World``). Poses are computed at the instant a query
 arrives (``world/pose/<robot>``: the pose an agent gets is as old as the reply's trip back)
-and published every period from T = 0 on (the first publication starts the agents). At
+and published every period from T = 0 on (the first publication starts the agents). A
+command that names its sender's next sampling instant (``next_in_s``) is answered on
+``world/pose_next/<robot>`` with the pose there under that command (``pose_ahead``), so an
+agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead"). At
 ``duration_s`` the run's record becomes the same metrics and run folder as ``synform sim``'s.
 
 All state sits in one :class:`~sim_world.ground_truth.GroundTruth` behind one lock, and
@@ -76,6 +79,7 @@ class WorldProcess:
             rid: bus.publisher(wire.key_pose(fleet, rid), express=False, droppable=True)
             for rid in scn.robots
         }
+        self._next_pubs = {rid: bus.publisher(wire.key_pose_next(fleet, rid)) for rid in scn.robots}
         bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
         bus.subscribe(wire.key_telemetry(fleet, "*"), self._on_telemetry)
@@ -115,13 +119,21 @@ class WorldProcess:
         )
         if cmd is None:
             return
+        ahead = None
         with self._lock:
             if self._t0 is None:
                 self.drops.drop("cmd_before_start", key)
                 return
-            reason = self.gt.command(cmd, self._now_locked())
+            t = self._now_locked()
+            reason = self.gt.command(cmd, t)
+            if reason is None and cmd.next_in_s is not None:
+                t_next = t + cmd.next_in_s
+                ahead = PoseMsg(cmd.robot, *self.gt.pose_ahead(cmd.robot, t_next), t_next,
+                                step=cmd.step + 1)  # fmt: skip
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
+        elif ahead is not None:
+            self._next_pubs[cmd.robot].put(wire.encode_pose(ahead))
 
     def _on_telemetry(self, key: str, payload: bytes) -> None:
         tel = self.drops.decoded(

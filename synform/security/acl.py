@@ -6,10 +6,11 @@ Every process that connects to the emulator router logs in with its own user and
 expressions under ``synform/<fleet>/`` (``docs/deployment.md``):
 
 - ``agent/<r>`` puts only on ``tx/<r>``, ``world/cmd/<r>``, ``telemetry/<r>``; receives only
-  ``rx/<r>/**`` and ``world/pose/<r>`` (subscribed or queried); asks for the ``scenario``;
-  declares its own liveliness token ``alive/agent/<r>``.
-- ``world`` alone puts and serves ``world/pose/*``; reads commands, telemetry, the
-  emulator's statistics (also by query) and fault events; watches the agents' tokens.
+  ``rx/<r>/**``, ``world/pose/<r>`` (subscribed or queried) and ``world/pose_next/<r>``;
+  asks for the ``scenario``; declares its own liveliness token ``alive/agent/<r>``.
+- ``world`` alone puts and serves ``world/pose/*`` and puts ``world/pose_next/*``; reads
+  commands, telemetry, the emulator's statistics (also by query) and fault events; watches
+  the agents' tokens.
 - ``monitor`` (and ``up``, the supervisor) only read, and declare their own tokens
   ``alive/monitor`` and ``alive/up``.
 - ``emulator`` is the router: its own session is local to the router and not subject to
@@ -95,7 +96,7 @@ def grants(scn: Scenario) -> dict[str, tuple[Grant, ...]]:
     )
     out: dict[str, tuple[Grant, ...]] = {
         "world": (
-            Grant("publish", (f"{p}/world/pose/*",)),
+            Grant("publish", (f"{p}/world/pose/*", f"{p}/world/pose_next/*")),
             Grant("serve", (f"{p}/world/pose/*",)),
             Grant(
                 "subscribe",
@@ -127,7 +128,15 @@ def grants(scn: Scenario) -> dict[str, tuple[Grant, ...]]:
                 "publish",
                 (wire.key_tx(fleet, rid), wire.key_cmd(fleet, rid), wire.key_telemetry(fleet, rid)),
             ),
-            Grant("subscribe", (f"{p}/rx/{rid}/**", pose, wire.key_clock_control(fleet, rid))),
+            Grant(
+                "subscribe",
+                (
+                    f"{p}/rx/{rid}/**",
+                    pose,
+                    wire.key_pose_next(fleet, rid),
+                    wire.key_clock_control(fleet, rid),
+                ),
+            ),
             Grant("ask", (scenario, pose)),
             Grant("token", (f"{p}/alive/{agent_process(rid)}",)),
             Grant("discover", (everything,)),

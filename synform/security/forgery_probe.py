@@ -90,13 +90,14 @@ def probe_forgery(
 
 def forged_keys_for(scn: Scenario, robot: str) -> list[str]:
     """Keys a compromised ``robot`` must not be able to put on: every other robot's
-    ``tx``, ``world/cmd`` and ``telemetry``, every ``rx`` link, every pose."""
+    ``tx``, ``world/cmd`` and ``telemetry``, every ``rx`` link, every pose (published or
+    delivered ahead)."""
     fleet = scn.fleet
     out: list[str] = []
     for rid in scn.robots:
         if rid != robot:
             out += [wire.key_tx(fleet, rid), wire.key_cmd(fleet, rid)]
             out.append(wire.key_telemetry(fleet, rid))
-        out.append(wire.key_pose(fleet, rid))
+        out += [wire.key_pose(fleet, rid), wire.key_pose_next(fleet, rid)]
     out += [wire.key_rx(fleet, r, s) for s, r in scn.links]
     return out

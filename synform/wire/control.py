@@ -77,17 +77,15 @@ def decode_state(payload: bytes) -> StateMsg:
     return msg
 
 
+MAX_NEXT_IN_S = 60.0  # a command's ``next_in``: far above any sampling period
+
+
 def encode_cmd(cmd: CommandMsg) -> bytes:
-    return _pack(
-        "cmd",
-        {
-            "robot": cmd.robot,
-            "epoch": cmd.epoch,
-            "step": cmd.step,
-            "vel": cmd.v_mps,
-            "omega": cmd.w_radps,
-        },
-    )
+    obj = {"robot": cmd.robot, "epoch": cmd.epoch, "step": cmd.step,
+           "vel": cmd.v_mps, "omega": cmd.w_radps}  # fmt: skip
+    if cmd.next_in_s is not None:
+        obj["next_in"] = cmd.next_in_s
+    return _pack("cmd", obj)
 
 
 def decode_cmd(payload: bytes) -> CommandMsg:
@@ -98,14 +96,16 @@ def decode_cmd(payload: bytes) -> CommandMsg:
         step=field_int(obj, "step"),
         v_mps=field_float(obj, "vel", -MAX_SPEED, MAX_SPEED),
         w_radps=field_float(obj, "omega", -MAX_SPEED, MAX_SPEED),
+        next_in_s=field_opt_float(obj, "next_in", 0.0, MAX_NEXT_IN_S),
     )
 
 
 def encode_pose(pose: PoseMsg) -> bytes:
-    return _pack(
-        "pose",
-        {"robot": pose.robot, "x": pose.x_m, "y": pose.y_m, "theta": pose.theta_rad, "t": pose.t_s},
-    )
+    obj = {"robot": pose.robot, "x": pose.x_m, "y": pose.y_m, "theta": pose.theta_rad,
+           "t": pose.t_s}  # fmt: skip
+    if pose.step is not None:
+        obj["step"] = pose.step
+    return _pack("pose", obj)
 
 
 def decode_pose(payload: bytes) -> PoseMsg:
@@ -116,6 +116,7 @@ def decode_pose(payload: bytes) -> PoseMsg:
         y_m=field_float(obj, "y", -1e9, 1e9),
         theta_rad=field_float(obj, "theta", -1e9, 1e9),
         t_s=field_float(obj, "t"),
+        step=field_opt_int(obj, "step"),
     )
 
 

@@ -48,6 +48,7 @@ def decoders(
         out[wire.key_tx(fleet, rid)] = wire.decode_state
         out[wire.key_cmd(fleet, rid)] = wire.decode_cmd
         out[wire.key_pose(fleet, rid)] = wire.decode_pose
+        out[wire.key_pose_next(fleet, rid)] = wire.decode_pose
         out[wire.key_telemetry(fleet, rid)] = wire.decode_telemetry
         out[wire.key_clock_control(fleet, rid)] = wire.decode_clock_fault
     for s, r in links:

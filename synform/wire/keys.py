@@ -25,6 +25,12 @@ def key_pose(fleet: str, robot: str) -> str:
     return f"{key_prefix(fleet)}/world/pose/{robot}"
 
 
+def key_pose_next(fleet: str, robot: str) -> str:
+    """A robot's pose at its next sampling instant, published by the world when the
+    robot's command arrives (``CommandMsg.next_in_s``)."""
+    return f"{key_prefix(fleet)}/world/pose_next/{robot}"
+
+
 def key_telemetry(fleet: str, robot: str) -> str:
     return f"{key_prefix(fleet)}/telemetry/{robot}"
 

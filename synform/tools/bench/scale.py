@@ -161,6 +161,7 @@ def _summary(metrics: dict, n_agents: int) -> dict:
     delivered = sum(c.get("delivered", 0) for c in (metrics.get("links") or {}).values())
     duration_s = metrics["duration_s"]
     pose_timeouts = sum(robots[r]["counters"].get("pose_timeouts", 0) for r in robots)
+    pose_queries = sum(robots[r]["counters"].get("pose_queries", 0) for r in robots)
     return {
         "agents_reporting": len(agents),
         "ticks": ticks,
@@ -171,6 +172,9 @@ def _summary(metrics: dict, n_agents: int) -> dict:
         "pose_timeouts": pose_timeouts,
         # Instants without a pose in time: no core tick, the previous command stays applied.
         "pose_timeout_rate": pose_timeouts / (ticks + pose_timeouts) if ticks else None,
+        # Instants whose pose the world had not delivered ahead: the agent queried it.
+        "pose_queries": pose_queries,
+        "pose_query_rate": pose_queries / (ticks + pose_timeouts) if ticks else None,
         "jitter_ms_p99": max(p99) if p99 else None,  # the worst agent's p99
         "jitter_ms_p99_median_agent": float(np.median(p99)) if p99 else None,
         "tick_ms_p99": max(tick_p99) if tick_p99 else None,
