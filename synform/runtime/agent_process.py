@@ -54,6 +54,7 @@ POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 # Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
+AHEAD_MAX = 8  # poses delivered ahead waiting for the next instant (one is due)
 BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
 CLOCK_FAULTS_MAX = 16  # pending live clock faults (a flood cannot grow memory)
 
@@ -90,7 +91,7 @@ class AgentProcess:
         self._usage = usage()
         self._blind = 0  # instants in a row without a pose
         self._clock_faults: deque[tuple[float, float | None]] = deque()
-        # (step, pose) the world delivered ahead for that instant (one slot, GIL-atomic)
+        # (step, pose) the world delivered ahead for that instant
         self._ahead: tuple[int, tuple[float, float, float]] | None = None
         self.pose_queries = 0
         fleet = scn.fleet
@@ -102,7 +103,8 @@ class AgentProcess:
         self._started = threading.Event()
         self._start_lock = threading.Lock()
         bus.subscribe(f"{wire.key_prefix(fleet)}/rx/{rid}/*", self._on_rx)
-        bus.subscribe(wire.key_pose_next(fleet, rid), self._on_pose_ahead)
+        # Polled at each instant: its arrival time does not matter, only its step.
+        self._ahead_inbox = bus.inbox(wire.key_pose_next(fleet, rid), AHEAD_MAX)
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(wire.key_pose(fleet, rid), self._on_pose_published)
         bus.subscribe(wire.key_clock_control(fleet, rid), self._on_clock_fault)
@@ -168,15 +170,15 @@ class AgentProcess:
             self.drops.drop("pose_wrong_robot", key)
         return None
 
-    def _on_pose_ahead(self, key: str, payload: bytes) -> None:
-        p = self.drops.decoded(
-            key, payload, wire.decode_pose, lambda p: p.robot, "pose_malformed", "pose_wrong_robot"
-        )
-        if p is not None and p.step is not None:
-            self._ahead = (p.step, (p.x_m, p.y_m, p.theta_rad))
-
     def _pose_for(self, step: int) -> tuple[tuple[float, float, float] | None, float | None]:
         """The pose of instant ``step``, and the query's round trip in ms if it took one."""
+        for key, payload in self._ahead_inbox.drain():
+            p = self.drops.decoded(
+                key, payload, wire.decode_pose, lambda p: p.robot,
+                "pose_malformed", "pose_wrong_robot",
+            )  # fmt: skip
+            if p is not None and p.step is not None:
+                self._ahead = (p.step, (p.x_m, p.y_m, p.theta_rad))
         ahead = self._ahead
         if ahead is not None and ahead[0] == step:
             return ahead[1], None

@@ -166,6 +166,22 @@ class Subscription:
                 self._sub.undeclare()
 
 
+class Inbox:
+    """A subscription whose samples wait in Zenoh's own ring buffer until :meth:`drain`:
+    no Python thread wakes per sample (for traffic whose arrival time nobody needs). A full
+    ring drops its oldest sample, so a flood never blocks Zenoh's receiving thread."""
+
+    def __init__(self, sub: Any) -> None:
+        self._sub = sub
+
+    def drain(self) -> list[tuple[str, bytes]]:
+        """Every ``(key, payload)`` received since the last call, oldest first."""
+        out = []
+        while (sample := self._sub.try_recv()) is not None:
+            out.append((str(sample.key_expr), _payload(sample)))
+        return out
+
+
 class Bus:
     """One Zenoh session and everything declared on it (undeclared again by :meth:`close`)."""
 
@@ -261,6 +277,11 @@ class Bus:
             callback(str(sample.key_expr), _payload(sample))
 
         return Subscription(self, self._keep(self._s.declare_subscriber(key, on_sample)))
+
+    def inbox(self, key: str, capacity: int) -> Inbox:
+        """Subscribe ``key`` into a ring of the ``capacity`` newest samples, read by polling."""
+        sub = self._s.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+        return Inbox(self._keep(sub))
 
     # -- queries ----------------------------------------------------------------------------
 

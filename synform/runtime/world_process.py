@@ -43,6 +43,7 @@ from synform.sim_world.recovery import fault_report
 log = logging.getLogger("synform.world")
 TELEMETRY_GRACE_S = 0.3  # after the end: the last ticks' reports are still on their way
 MAX_CHAOS_EVENTS = 100_000
+TELEMETRY_RING_PERIODS = 8  # reports kept between two drains (one period apart)
 
 
 def _pcts(values: list[float]) -> dict[str, float | None]:
@@ -82,7 +83,11 @@ class WorldProcess:
         self._next_pubs = {rid: bus.publisher(wire.key_pose_next(fleet, rid)) for rid in scn.robots}
         bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
-        bus.subscribe(wire.key_telemetry(fleet, "*"), self._on_telemetry)
+        # Drained once a period by the run loop: a report's arrival time does not matter,
+        # and no thread wakes per report. Room for TELEMETRY_RING_PERIODS periods of reports.
+        self._telemetry = bus.inbox(
+            wire.key_telemetry(fleet, "*"), TELEMETRY_RING_PERIODS * len(scn.robots)
+        )
         bus.watch_alive(wire.key_alive(fleet, "agent/*"), self._on_alive)
         for name in awaited:
             bus.watch_alive(wire.key_alive(fleet, name), self._on_awaited)
@@ -135,17 +140,19 @@ class WorldProcess:
         elif ahead is not None:
             self._next_pubs[cmd.robot].put(wire.encode_pose(ahead))
 
-    def _on_telemetry(self, key: str, payload: bytes) -> None:
-        tel = self.drops.decoded(
-            key, payload, wire.decode_telemetry, lambda t: t.robot,
-            "telemetry_malformed", "telemetry_wrong_robot",
-        )  # fmt: skip
-        if tel is None:
-            return
-        with self._lock:
-            reason = self.gt.telemetry(tel)
-        if reason is not None:
-            self.drops.drop(f"telemetry_{reason}", key)
+    def _take_telemetry(self) -> None:
+        """Attach every report received since the last call to its tick."""
+        for key, payload in self._telemetry.drain():
+            tel = self.drops.decoded(
+                key, payload, wire.decode_telemetry, lambda t: t.robot,
+                "telemetry_malformed", "telemetry_wrong_robot",
+            )  # fmt: skip
+            if tel is None:
+                continue
+            with self._lock:
+                reason = self.gt.telemetry(tel)
+            if reason is not None:
+                self.drops.drop(f"telemetry_{reason}", key)
 
     def _on_emulator_stats(self, key: str, payload: bytes) -> None:
         try:
@@ -245,11 +252,13 @@ class WorldProcess:
                 ended = self.gt.ended
             for rid, pose in poses.items():
                 self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
+            self._take_telemetry()
             if ended:
                 break
         if stop.is_set():
             return None
         time.sleep(TELEMETRY_GRACE_S)
+        self._take_telemetry()
         with self._lock:
             self.gt.note(self.gt.duration_s, "run_end")
             return self.gt.record()
