@@ -13,16 +13,16 @@ Each sampling instant: fresh pose -> the messages that arrived since the previou
 -> ``UnifiedAgent.tick`` -> command to the world, predicted trajectory to ``tx/<self>``,
 telemetry. The command says how far away the next instant is (``next_in_s``), and the world
 answers with the pose there (``world/pose_next/<self>``), so the next instant finds its
-pose waiting; only when none is waiting for that very instant (the first one, after a
-skipped instant or a lost reply) does the agent query the world (``pose_queries``). Zenoh
-callbacks only validate and enqueue (bounded inbox); the loop decides. Until a pose arrives
-it holds still (it has sent no command, so the world keeps it at rest); a pose that does
-not come in time later skips that instant's core tick and leaves the previous command
-applied -- for up to ``BLIND_TICKS`` instants in a row; after that (the world is gone or
-unreachable) it sends the safe stop (decelerate within bounds) until poses return. Either
-way the leader source still takes its messages every instant
-(``UnifiedAgent.tick_without_pose``), so its buffer stays aligned through an outage of the
-world or the router.
+pose waiting (a late one is awaited up to the pose timeout); only an instant whose pose
+nobody asked for (the first one, one after a skipped instant or a missing pose) queries the
+world (``pose_queries``). Zenoh callbacks only validate and enqueue (bounded inbox); the
+loop decides. Until a pose arrives it holds still (it has sent no command, so the world
+keeps it at rest); a pose that does not come in time later skips that instant's core tick
+and leaves the previous command applied -- for up to ``BLIND_TICKS`` instants in a row;
+after that (the world is gone or unreachable) it sends the safe stop (decelerate within
+bounds) until poses return. Either way the leader source still takes its messages every
+instant (``UnifiedAgent.tick_without_pose``), so its buffer stays aligned through an outage
+of the world or the router.
 
 Live clock faults (``control/clock/<self>``, from ``synform up --chaos``) become a clock
 event at the next instant's true time: a wall-clock step changes only ``local`` (stime),
@@ -55,6 +55,7 @@ POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
 AHEAD_MAX = 8  # poses delivered ahead waiting for the next instant (one is due)
+AHEAD_POLL_S = 0.0005  # how often an instant whose pose is late looks for it
 BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
 CLOCK_FAULTS_MAX = 16  # pending live clock faults (a flood cannot grow memory)
 
@@ -94,6 +95,7 @@ class AgentProcess:
         # (step, pose) the world delivered ahead for that instant
         self._ahead: tuple[int, tuple[float, float, float]] | None = None
         self.pose_queries = 0
+        self._asked: int | None = None  # the instant the last command asked the pose of
         fleet = scn.fleet
         self._pose_timeout_s = min(0.02, self.period_s / 2)
         self._pose = bus.querier(wire.key_pose(fleet, rid), self._pose_timeout_s)
@@ -170,8 +172,7 @@ class AgentProcess:
             self.drops.drop("pose_wrong_robot", key)
         return None
 
-    def _pose_for(self, step: int) -> tuple[tuple[float, float, float] | None, float | None]:
-        """The pose of instant ``step``, and the query's round trip in ms if it took one."""
+    def _delivered(self, step: int) -> tuple[float, float, float] | None:
         for key, payload in self._ahead_inbox.drain():
             p = self.drops.decoded(
                 key, payload, wire.decode_pose, lambda p: p.robot,
@@ -180,8 +181,22 @@ class AgentProcess:
             if p is not None and p.step is not None:
                 self._ahead = (p.step, (p.x_m, p.y_m, p.theta_rad))
         ahead = self._ahead
-        if ahead is not None and ahead[0] == step:
-            return ahead[1], None
+        return ahead[1] if ahead is not None and ahead[0] == step else None
+
+    def _pose_for(self, step: int) -> tuple[tuple[float, float, float] | None, float | None]:
+        """The pose of instant ``step``, and how long it took in ms if it was not waiting:
+        a pose asked for but not yet delivered is awaited (up to the pose timeout: a query
+        would wait for the same busy world); one never asked for is queried."""
+        pose = self._delivered(step)
+        if pose is not None:
+            return pose, None
+        q0 = time.monotonic()
+        if self._asked == step:
+            deadline = q0 + self._pose_timeout_s
+            while pose is None and time.monotonic() < deadline:
+                time.sleep(AHEAD_POLL_S)
+                pose = self._delivered(step)
+            return pose, 1e3 * (time.monotonic() - q0)
         self.pose_queries += 1
         q0 = time.monotonic()
         pose = self._fetch_pose()
@@ -273,6 +288,7 @@ class AgentProcess:
     def _command(self, step: int, v: float, w: float, next_s: float) -> None:
         """The command of instant ``step``, asking for the pose at ``next_s``."""
         next_in_s = max(next_s - self._true_s(), 0.0)
+        self._asked = step + 1
         self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w, next_in_s)))
 
     def _blind_command(self) -> tuple[float, float]:
