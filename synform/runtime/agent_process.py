@@ -99,8 +99,10 @@ class AgentProcess:
         fleet = scn.fleet
         self._pose_timeout_s = min(0.02, self.period_s / 2)
         self._pose = bus.querier(wire.key_pose(fleet, rid), self._pose_timeout_s)
-        self._cmd = bus.publisher(wire.key_cmd(fleet, rid))
-        self._tx = bus.publisher(wire.key_tx(fleet, rid))
+        self._cmd = bus.publisher(wire.key_cmd(fleet, rid))  # express: it actuates
+        # The message and the telemetry leave together in one of Zenoh's batches: one wake
+        # of its sending thread instead of two, a fraction of a ms later than express.
+        self._tx = bus.publisher(wire.key_tx(fleet, rid), express=False)
         self._telemetry = bus.publisher(wire.key_telemetry(fleet, rid), express=False)
         self._started = threading.Event()
         self._start_lock = threading.Lock()
