@@ -265,7 +265,8 @@ class Bus:
 
         Control traffic blocks briefly when Zenoh's queue is congested instead of being
         dropped (Zenoh's default for puts): losing a message is the emulator's decision,
-        never the transport's. ``droppable`` is for monitor-only traffic.
+        never the transport's. ``droppable`` is for monitor-only traffic and for replies
+        whose loss the receiver counts (a delivered pose: ``pose_timeouts``).
         """
         cc = zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
         return Publisher(

@@ -80,7 +80,11 @@ class WorldProcess:
             rid: bus.publisher(wire.key_pose(fleet, rid), express=False, droppable=True)
             for rid in scn.robots
         }
-        self._next_pubs = {rid: bus.publisher(wire.key_pose_next(fleet, rid)) for rid in scn.robots}
+        # Droppable: sent from the command callback, which must never block on a congested
+        # router (the agent then waits out its pose timeout, a counted ``pose_timeouts``).
+        self._next_pubs = {
+            rid: bus.publisher(wire.key_pose_next(fleet, rid), droppable=True) for rid in scn.robots
+        }
         bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
         # Drained once a period by the run loop: a report's arrival time does not matter,
