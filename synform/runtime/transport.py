@@ -150,6 +150,15 @@ class Publisher:
     def put(self, payload: bytes) -> None:
         self._pub.put(payload)
 
+    def put_unless_closed(self, payload: bytes) -> bool:
+        """:meth:`put` from a callback that may still run while the session closes: False
+        (nothing sent) once the publisher is undeclared."""
+        try:
+            self._pub.put(payload)
+        except zenoh.ZError:
+            return False
+        return True
+
 
 class Subscription:
     """A declared subscriber; :meth:`undeclare` ends it before the session closes."""
@@ -242,8 +251,10 @@ class Bus:
 
     def close(self) -> None:
         for d in reversed(self._declared):
-            # Already gone with a broken session: nothing left to clean up.
-            with contextlib.suppress(zenoh.ZError):
+            # Already gone with a broken session: nothing left to clean up. RuntimeError
+            # ("Already borrowed"): its callback is running right now; the session's close
+            # below undeclares it all the same.
+            with contextlib.suppress(zenoh.ZError, RuntimeError):
                 d.undeclare()
         self._declared.clear()
         self._s.close()

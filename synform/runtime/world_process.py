@@ -141,8 +141,10 @@ class WorldProcess:
                                 step=cmd.step + 1)  # fmt: skip
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
-        elif ahead is not None:
-            self._next_pubs[cmd.robot].put(wire.encode_pose(ahead))
+        elif ahead is not None and not self._next_pubs[cmd.robot].put_unless_closed(
+            wire.encode_pose(ahead)
+        ):
+            self.drops.drop("pose_next_after_close", key)
 
     def _take_telemetry(self) -> None:
         """Attach every report received since the last call to its tick."""
