@@ -241,10 +241,10 @@ def run(
                 popen.wait(timeout=30.0)
             watcher.join()
         wall_s = time.monotonic() - started
-        if rc != 0 or not metrics_path.exists():
-            tail = "\n".join(watcher.tail[-8:])
-            raise RuntimeError(f"synform up exited with code {rc}:\n{tail}")
-        metrics = json.loads(metrics_path.read_text())
+        tail = watcher.tail[-8:]
+        if not metrics_path.exists():
+            raise RuntimeError(f"synform up exited with code {rc}:\n" + "\n".join(tail))
+        metrics = json.loads(metrics_path.read_text())  # a run the world finished counts
     agents = list(scn.robots)
     depth = max(len(scn.chain(r)) for r in agents)
     rhos = [r.rho_m for r in scn.robots.values() if r.rho_m is not None]
@@ -258,6 +258,8 @@ def run(
         **_summary(metrics, n_agents),
         "startup_s": None if watcher.ready_at is None else watcher.ready_at - started,
         "wall_s": wall_s,
+        "up_exit_code": rc,  # non-zero: a process failed beside the world's finished run
+        "up_stderr_tail": tail if rc != 0 else [],
         "solver": backend,
         "solver_prebuild_s": prebuild_s,
         "usage": _usage(first, last, agents) if first and last else None,
