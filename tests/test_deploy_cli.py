@@ -8,7 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+import yaml
+
 from synform.cli.deploy_cmd import compose_text
+from synform.tools import deploy_compose
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -48,8 +52,31 @@ def test_compose_writes_the_file_it_would_print(tmp_path: Path) -> None:
     res = synform("deploy", "compose", "configs/paper_4_3.toml", "--out", str(out))
     assert res.returncode == 0, res.stderr
     assert out.read_text() == compose_text("configs/paper_4_3.toml", (), out.parent)
-    printed = synform("deploy", "compose", "paper_4_3", "--set", "fleet=lab")
-    assert printed.returncode == 0 and '"--fleet", "lab"' in printed.stdout
+    assert '"--fleet", "lab"' in compose_text("paper_4_3", ("fleet=lab",), out.parent)
+
+
+def test_compose_paths_are_anchored_to_the_files_folder(tmp_path: Path) -> None:
+    out = tmp_path / "deep" / "er" / "compose.yaml"
+    res = synform("deploy", "compose", "configs/default.toml", "--out", str(out), cwd=REPO)
+    assert res.returncode == 0, res.stderr
+    doc = yaml.safe_load(out.read_text())
+    host = doc["services"]["emulator"]["volumes"][0].split(":")[0]
+    assert (out.parent / host).resolve() == (REPO / "configs" / "default.toml").resolve()
+    context = doc["services"]["world"]["build"]["context"]
+    assert (out.parent / context / "deploy" / "Dockerfile").is_file()
+
+
+def test_standard_output_is_refused_when_a_path_would_be_relative(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    printed = synform("deploy", "compose", "configs/default.toml", cwd=REPO)
+    assert printed.returncode == 2 and printed.stdout == ""
+    assert "relative to its own folder" in printed.stderr and "--out FILE" in printed.stderr
+    assert len(printed.stderr.strip().splitlines()) == 1, printed.stderr
+    # Outside a source tree (no build context) a bundled scenario has no host path at all.
+    monkeypatch.setattr(deploy_compose, "REPO", tmp_path)
+    text = compose_text("paper_4_3", (), Path.cwd(), folderless=True)
+    assert "build" not in yaml.safe_load(text)["services"]["world"]
 
 
 def test_bad_input_is_one_line_and_exit_code_2(tmp_path: Path) -> None:

@@ -1,14 +1,12 @@
 """The generated compose file parses, matches its scenario, and the checked-in
 deploy/compose.yaml is exactly what `synform deploy compose configs/default.toml` writes.
-No Docker engine runs here: these tests check files, never containers."""
+These tests check files; deploy/ci_containers.sh builds the images and runs the file."""
 
 from __future__ import annotations
 
 import hashlib
 import re
 import shlex
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -22,7 +20,10 @@ from synform.scenario.loading import bundled_scenarios, load_scenario, scenario_
 from synform.scenario.schema import Scenario
 from synform.tools.deploy_compose import (
     ENVIRONMENT,
+    IMAGE,
     LISTEN_ENDPOINT,
+    MONITOR_IMAGE,
+    MONITOR_TARGET,
     ROUTER_ENDPOINT,
     SCENARIO_MOUNT,
     ScenarioSource,
@@ -71,10 +72,17 @@ def test_the_compose_file_matches_its_scenario(configs: Path) -> None:
     assert [n for n, s in services.items() if "ports" in s] == ["emulator"]
     assert services["emulator"]["ports"] == ["127.0.0.1:7447:7447"]
 
+    assert "name" not in doc  # docker-compose 1.29 rejects it: the project comes from -p
+    assert re.fullmatch(r"[a-z0-9][a-z0-9_-]*", meta["project"])
+    assert f"-p {meta['project']} -f <this file> up" in CHECKED_IN.read_text()
+    assert services["monitor"]["image"] == MONITOR_IMAGE
+    assert services["monitor"]["build"]["target"] == MONITOR_TARGET
+    assert "--require-settle" in services["world"]["command"]
     for name, svc in services.items():
         assert svc["environment"] == ENVIRONMENT, name
         assert "network_mode" not in svc and svc["networks"] == ["fleet"], name
-        assert svc["image"] == services["emulator"]["image"], name
+        if name != "monitor":
+            assert svc["image"] == IMAGE and "target" not in svc["build"], name
         if name == "emulator":
             continue
         cmd = svc["command"]
@@ -119,7 +127,7 @@ def test_strings_yaml_would_reinterpret_stay_strings(configs: Path) -> None:
     assert {s for s in doc["services"] if s.startswith("agent-")} == {
         f"agent-{r}" for r in renamed.values()
     }
-    assert re.fullmatch(r"[a-z0-9][a-z0-9_-]*", doc["name"])
+    assert re.fullmatch(r"[a-z0-9][a-z0-9_-]*", doc["x-synform"]["project"])
 
 
 @pytest.mark.parametrize("path", [CHECKED_IN, CHECKED_IN.with_name("compose.secure.yaml")])
@@ -136,11 +144,17 @@ def test_every_service_command_parses_with_the_real_cli(path: Path) -> None:
     assert not missing, f"no such subcommand: synform {', '.join(sorted(set(missing)))}"
 
 
+def _stages(text: str) -> dict[str, str]:
+    """The Dockerfile's stages by name, each its text."""
+    parts = re.split(r"^FROM ", text, flags=re.M)[1:]
+    return {p.split("\n", 1)[0].split(" AS ")[-1]: p for p in parts}
+
+
 def test_the_dockerfile_copies_every_package_and_builds_the_solver() -> None:
     text = (REPO / "deploy" / "Dockerfile").read_text()
-    assert re.search(r"^FROM python:3\.11-slim$", text, re.M)
+    assert re.search(r"^ARG BASE=python:3\.11-slim$", text, re.M)  # the default for users
     copied = set()
-    for line in re.findall(r"^COPY (.+)$", text, re.M):
+    for line in re.findall(r"^COPY (?!--from)(.+)$", text, re.M):
         *sources, _ = shlex.split(line)
         for src in sources:
             assert (REPO / src).exists(), f"COPY {src}: no such file in the repository"
@@ -149,7 +163,6 @@ def test_the_dockerfile_copies_every_package_and_builds_the_solver() -> None:
     roots = {p.split(".")[0] for p in pyproject["tool"]["setuptools"]["packages"]} - {"synform"}
     dirs = set(pyproject["tool"]["setuptools"]["package-dir"].values())
     assert roots | dirs | {"synform", "pyproject.toml", pyproject["project"]["readme"]} <= copied
-    assert "synform build-solver" in text and "gcc" in text
     assert 'ENTRYPOINT ["synform"]' in text
     allow = {
         line.removeprefix("!").rstrip("/")
@@ -157,6 +170,19 @@ def test_the_dockerfile_copies_every_package_and_builds_the_solver() -> None:
         if line.startswith("!")
     }
     assert copied <= allow, "the .dockerignore allowlist must let every COPY source in"
+
+
+def test_the_compiler_stays_in_the_builder_and_the_solvers_are_prebuilt() -> None:
+    stages = _stages((REPO / "deploy" / "Dockerfile").read_text())
+    assert list(stages)[-1] == "runtime"  # the default target
+    assert [n for n, body in stages.items() if "gcc" in body] == ["builder"]
+    # Run from /, not the source folder (whose synform/ would shadow the install), and
+    # --all fails the build unless every bundled scenario got a compiled solver.
+    assert re.search(r"cd / && synform build-solver --all$", stages["builder"], re.M)
+    assert "COPY --from=builder /opt/synform/solvers" in stages["runtime"]
+    assert "FROM ${BASE} AS runtime-base" in (REPO / "deploy" / "Dockerfile").read_text()
+    for name in ("runtime", "monitor"):
+        assert "runtime-base" in stages[name].split("\n", 1)[0], name
 
 
 def test_a_non_editable_install_gets_every_package() -> None:
@@ -173,13 +199,3 @@ def test_a_non_editable_install_gets_every_package() -> None:
         top = renamed.get(rel.parts[0])
         found.add(".".join([top, *rel.parts[1:]]) if top else ".".join(rel.parts))
     assert found == listed
-
-
-def test_the_dockerfile_lists_the_bundled_scenarios_it_compiles_for() -> None:
-    text = (REPO / "deploy" / "Dockerfile").read_text()
-    snippet = re.search(r'python -c "([^"]+)"', text)
-    assert snippet is not None
-    res = subprocess.run(
-        [sys.executable, "-c", snippet.group(1)], capture_output=True, text=True, check=True
-    )
-    assert res.stdout.split() == sorted(bundled_scenarios())

@@ -140,3 +140,44 @@ def test_an_agent_runs_on_its_own_clock_and_moves_its_robot(procs, tmp_path: Pat
     m = json.loads((tmp_path / "m.json").read_text())
     assert m["processes"]["leader"] == agent.pid
     assert m["robots"]["leader"]["ticks"] >= 15 and m["robots"]["leader"]["max_abs_v"] > 0.5
+
+
+DUO = """
+name = "duo"
+duration_s = 2.0
+[robots.leader]
+reference = { v_mps = 1.0, w_radps = 0.0 }
+[robots.f1]
+pose = { x_m = -5.0, y_m = 0.0, theta_deg = 0.0 }
+leader = "leader"
+rho_m = 1.0
+phi_deg = 0.0
+"""
+
+
+def test_require_settle_fails_a_run_whose_follower_never_settled_or_was_lost(
+    procs, tmp_path: Path
+) -> None:
+    """Nobody commands f1 (5 m off its slot for 2 s) and its agent's token goes mid-run:
+    --require-settle turns both into exit 1 after the metrics are written."""
+    path = tmp_path / "duo.toml"
+    path.write_text(DUO)
+    ep = free_endpoint()
+    procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
+    world = procs.start(
+        synform("world", "--connect", ep, "--require-settle", "--json", str(tmp_path / "m.json"))
+    )
+    with Bus.client([ep], timeout_s=20.0) as bus, Bus.client([ep], timeout_s=20.0) as f1:
+        started = threading.Event()
+        bus.subscribe(wire.key_pose("demo", "leader"), lambda k, p: started.set())
+        bus.token(wire.key_alive("demo", "agent/leader"))
+        f1.token(wire.key_alive("demo", "agent/f1"))
+        assert started.wait(20.0)
+        f1.close()  # f1's agent dies during the run
+        _, err = world.communicate(timeout=20)
+    assert world.returncode == 1, err
+    assert err.strip().splitlines()[-1] == (
+        "synform: error: --require-settle: the run missed its goal: never settled: f1; "
+        "lost during the run: f1"
+    )
+    assert json.loads((tmp_path / "m.json").read_text())["all_settled"] is False

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,6 +51,38 @@ def test_without_a_compiler_the_interpreted_solver_is_used(monkeypatch, tmp_path
         assert not list(tmp_path.iterdir())
     finally:
         mpc_solver.cache_clear()
+
+
+def test_a_cached_library_loads_without_a_compiler(monkeypatch, tmp_path) -> None:
+    """An image ships its solvers prebuilt and no compiler: the cache must still serve."""
+    monkeypatch.setenv("SYNFORM_CACHE_DIR", str(tmp_path))
+    p = dataclasses.replace(MpcParams(), max_iter=23)
+    mpc_solver.cache_clear()
+    try:
+        built = _compiled(p).backend
+        assert "compiled" in built and not solver_cache.fell_back(built)
+        libs = sorted(tmp_path.iterdir())
+        mpc_solver.cache_clear()
+        monkeypatch.setattr(solver_cache.shutil, "which", lambda _: None)  # no compiler
+        ctrl = _compiled(p)
+        assert ctrl.backend == built and sorted(tmp_path.iterdir()) == libs
+        assert ctrl.solve(*ARGS).ok
+        mpc_solver.cache_clear()
+        fresh = _compiled(dataclasses.replace(p, max_iter=22)).backend  # not in the cache
+        assert solver_cache.fell_back(fresh) and "no C compiler" in fresh
+    finally:
+        mpc_solver.cache_clear()
+
+
+def test_build_solver_fails_loudly_when_it_cannot_compile(tmp_path: Path) -> None:
+    env = {**os.environ, "SYNFORM_CACHE_DIR": str(tmp_path), "CC": "no-such-compiler-synform"}
+    res = subprocess.run(
+        [sys.executable, "-m", "synform", "build-solver", "--all"],
+        capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert res.stderr.startswith("synform: error: no compiled solver for ")
+    assert "default" in res.stderr and "no C compiler" in res.stdout
 
 
 @pytest.mark.parametrize("solver", ["sqp", "ipopt"])

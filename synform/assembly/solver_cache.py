@@ -6,7 +6,8 @@ core only receives the compiled function (``MpcController(compiled=...)``).
 The key is a hash of the generated C source, the CasADi version and the compiler, so a
 different problem structure, option or CasADi release gets its own binary. Builds go to a
 temporary file and are renamed into place, so concurrent processes never load half a
-library. Without a C compiler the interpreted solver is used (and the reason is kept).
+library. A cached library loads without a compiler; a missing one without a C compiler
+means the interpreted solver (and the reason is kept).
 """
 
 from __future__ import annotations
@@ -44,30 +45,42 @@ def _source(fn: ca.Function, workdir: Path) -> Path:
     return workdir / name
 
 
+FALLBACK = "interpreted ("  # how compiled() says it could not compile, with the reason
+
+
+def fell_back(how: str) -> bool:
+    """Whether ``how`` (from :func:`compiled`, maybe prefixed) is a fallback to the
+    interpreted solver where a compiled one was asked for."""
+    return FALLBACK in how
+
+
 def compiled(fn: ca.Function) -> tuple[ca.Function, str]:
-    """``(function, how)``: the cached compiled twin of ``fn`` or ``fn`` itself with a reason."""
-    if shutil.which(CC) is None:
-        return fn, f"interpreted (no C compiler {CC!r})"
+    """``(function, how)``: the cached compiled twin of ``fn`` or ``fn`` itself with a reason.
+
+    A library already in the cache is loaded without a compiler (an image can ship its
+    solvers prebuilt and no compiler); only a missing one needs ``CC``."""
     root = cache_dir()
-    root.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=root) as tmp:
+    with tempfile.TemporaryDirectory() as tmp:
         src = _source(fn, Path(tmp))
-        text = src.read_bytes()
         key = hashlib.sha256(
-            text + ca.__version__.encode() + CC.encode() + " ".join(CFLAGS).encode()
+            src.read_bytes() + ca.__version__.encode() + CC.encode() + " ".join(CFLAGS).encode()
         ).hexdigest()[:20]
         lib = root / f"{fn.name()}_{key}.so"
         if not lib.exists():
-            tmp_lib = Path(tmp) / lib.name
-            res = subprocess.run(
-                [CC, *CFLAGS, str(src), "-o", str(tmp_lib), "-lm"],
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-            if res.returncode != 0:
-                return fn, f"interpreted ({CC} failed: {res.stderr.strip()[:200]})"
-            os.replace(tmp_lib, lib)
+            if shutil.which(CC) is None:
+                return fn, f"{FALLBACK}no C compiler {CC!r})"
+            root.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=root) as build:  # same filesystem: atomic
+                tmp_lib = Path(build) / lib.name
+                res = subprocess.run(
+                    [CC, *CFLAGS, str(src), "-o", str(tmp_lib), "-lm"],
+                    capture_output=True,
+                    text=True,
+                    check=False,
+                )
+                if res.returncode != 0:
+                    return fn, f"{FALLBACK}{CC} failed: {res.stderr.strip()[:200]})"
+                os.replace(tmp_lib, lib)
     return ca.external(fn.name(), str(lib)), f"compiled ({lib})"
 
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import click
 from rich.console import Console
+from rich.markup import escape
 
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import load_scenario, resolve_scenario
@@ -23,7 +24,10 @@ EXIT_CONFIG = 2  # a configuration or usage error: one line on stderr, no traceb
 
 
 def fail(message: str, code: int = EXIT_CONFIG) -> None:
-    err_console.print(f"[bold red]synform: error:[/] {message}", highlight=False, soft_wrap=True)
+    """One line on stderr (``message`` is plain text: ``[x]`` in it is no markup) and exit."""
+    err_console.print(
+        f"[bold red]synform: error:[/] {escape(message)}", highlight=False, soft_wrap=True
+    )
     sys.exit(code)
 
 

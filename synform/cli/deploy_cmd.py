@@ -13,7 +13,12 @@ from synform.cli.common import config_errors, console, fail, set_option
 from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
 from synform.security.acl import ROUTER, client_processes
 from synform.security.credentials import DICTIONARY_FILE, SecurityError, write_secrets
-from synform.tools.deploy_compose import agent_service, compose_yaml, scenario_source
+from synform.tools.deploy_compose import (
+    RelativePathsError,
+    agent_service,
+    compose_yaml,
+    scenario_source,
+)
 
 
 @click.group("deploy")
@@ -26,9 +31,11 @@ def compose_text(
     overrides: tuple[str, ...],
     compose_dir: Path,
     secrets_dir: Path | None = None,
+    folderless: bool = False,
 ) -> str:
     """The compose file for ``scenario`` as the user named it, to live in ``compose_dir``;
-    with ``secrets_dir`` (a path as the user gave it), every service logs in."""
+    with ``secrets_dir`` (a path as the user gave it), every service logs in.
+    ``folderless``: for standard output (see :func:`compose_yaml`)."""
     path = resolve_scenario(scenario)
     scn = load_scenario(path, list(overrides))
     bundled = bundled_scenarios().get(scenario) == path
@@ -39,7 +46,7 @@ def compose_text(
     relative = None
     if secrets_dir is not None:
         relative = os.path.relpath(secrets_dir.resolve(), compose_dir.resolve())
-    return compose_yaml(scn, source, compose_dir, command_line, relative)
+    return compose_yaml(scn, source, compose_dir, command_line, relative, folderless)
 
 
 @deploy.command("compose")
@@ -50,7 +57,8 @@ def compose_text(
     "out",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Write the compose file here (default: standard output).",
+    help="Write the compose file here (default: standard output, when no path in it is "
+    "relative to its folder).",
 )
 @click.option(
     "--secrets",
@@ -66,7 +74,10 @@ def compose(
     """A Docker Compose file for SCENARIO (a .toml path or a bundled name): the emulator
     router, the world, the monitor and one service per robot."""
     compose_dir = out.parent if out is not None else Path.cwd()
-    text = compose_text(scenario, overrides, compose_dir, secrets_dir)
+    try:
+        text = compose_text(scenario, overrides, compose_dir, secrets_dir, out is None)
+    except RelativePathsError as exc:
+        fail(str(exc))
     if out is None:
         click.echo(text, nl=False)
         return

@@ -25,8 +25,30 @@ COMMANDS = {  # name -> "module:attribute" of its click command
 }
 
 
+OPTIONAL = {"rerun": "monitor", "rerun_cli": "monitor", "matplotlib": "report"}  # -> extra
+
+
+def _needs_extra(exc: ModuleNotFoundError) -> str | None:
+    """The extra that installs the module ``exc`` misses, if it is an optional one."""
+    return OPTIONAL.get((exc.name or "").split(".")[0])
+
+
+def _unavailable(name: str, exc: ModuleNotFoundError) -> click.Command:
+    """Stands in for a subcommand whose optional dependency is missing: listed in the help,
+    and running it raises the import error again (for :func:`main` to explain)."""
+
+    @click.command(name, context_settings={"ignore_unknown_options": True}, add_help_option=False)
+    @click.argument("args", nargs=-1, type=click.UNPROCESSED)
+    def unavailable(args: tuple[str, ...]) -> None:
+        raise exc
+
+    unavailable.help = f"(not installed: pip install 'synform[{_needs_extra(exc)}]')"
+    return unavailable
+
+
 class LazyGroup(click.Group):
-    """A group whose subcommands are imported on first use."""
+    """A group whose subcommands are imported on first use; one whose optional
+    dependency is missing is still listed and explains itself when run."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted({*super().list_commands(ctx), *COMMANDS})
@@ -34,7 +56,13 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name in COMMANDS and cmd_name not in self.commands:
             module, attr = COMMANDS[cmd_name].split(":")
-            self.add_command(getattr(importlib.import_module(module), attr), cmd_name)
+            try:
+                command = getattr(importlib.import_module(module), attr)
+            except ModuleNotFoundError as exc:
+                if _needs_extra(exc) is None:
+                    raise
+                command = _unavailable(cmd_name, exc)
+            self.add_command(command, cmd_name)
         return super().get_command(ctx, cmd_name)
 
 
@@ -45,7 +73,15 @@ def cli() -> None:
 
 
 def main() -> None:
-    cli()
+    try:
+        cli()
+    except ModuleNotFoundError as exc:  # also raised by a command's own deferred import
+        extra = _needs_extra(exc)
+        if extra is None:
+            raise
+        from synform.cli.common import fail
+
+        fail(f"{exc.name} is not installed: pip install 'synform[{extra}]'", 1)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import click
 
-from synform.cli.common import config_errors, console, metrics_json_option, run_dir_option
+from synform.cli.common import config_errors, console, fail, metrics_json_option, run_dir_option
 from synform.cli.runtime_common import (
+    EXIT_RUNTIME,
     connect_option,
     connect_timeout_option,
     fleet_option,
@@ -16,7 +17,7 @@ from synform.cli.runtime_common import (
     setup_logging,
 )
 from synform.observe.run_folder import write_json, write_run
-from synform.observe.summary import summary_table
+from synform.observe.summary import goal_failures, summary_table
 from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.world_process import WorldProcess
@@ -36,6 +37,12 @@ from synform.runtime.world_process import WorldProcess
     type=click.Choice(["monitor"]),
     help="Also wait for this process's liveliness token before T = 0 (repeatable).",
 )
+@click.option(
+    "--require-settle",
+    is_flag=True,
+    help="Exit 1 (after writing the metrics) unless every follower settled and no robot "
+    "was lost during the run: a deployment's exit code then says whether it met its goal.",
+)
 @config_errors
 @runtime_errors
 def world(
@@ -46,6 +53,7 @@ def world(
     json_path: Path | None,
     out_dir: Path | None,
     awaited: tuple[str, ...],
+    require_settle: bool,
 ) -> None:
     """Own true time for the scenario the emulator serves: start when every robot is alive,
     stop after its duration_s, print the summary and write the metrics."""
@@ -69,3 +77,6 @@ def world(
         write_json(json_path, metrics)
     if out_dir is not None:
         write_run(out_dir, scn, metrics, rec.ticks, rec.samples, rec.events)
+    failures = goal_failures(metrics, rec.events) if require_settle else []
+    if failures:
+        fail(f"--require-settle: the run missed its goal: {'; '.join(failures)}", EXIT_RUNTIME)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 
 from rich.table import Table
 
@@ -44,6 +44,22 @@ def caption(metrics: Mapping) -> str:
         if settled is not None
         else "formation did not settle within the run"
     )
+
+
+def goal_failures(metrics: Mapping, events: Iterable[Mapping]) -> list[str]:
+    """Why a run missed its goal, every follower settled and no robot lost (its agent's
+    liveliness gone during the run); empty when it met it."""
+    out = []
+    unsettled = [
+        rid for rid, m in metrics["robots"].items()
+        if m["leader"] is not None and m["settle_time_s"] is None
+    ]  # fmt: skip
+    if unsettled:
+        out.append(f"never settled: {', '.join(unsettled)}")
+    lost = sorted({str(e["robot"]) for e in events if e["event"] == "robot_lost"})
+    if lost:
+        out.append(f"lost during the run: {', '.join(lost)}")
+    return out
 
 
 def summary_rows(metrics: Mapping) -> list[list[str]]:

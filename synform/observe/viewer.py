@@ -12,9 +12,13 @@ import urllib.parse
 from collections.abc import Callable
 from pathlib import Path
 
-import rerun_cli
 
-VIEWER_BIN = Path(rerun_cli.__file__).parent / "rerun"  # the binary, not the Python wrapper
+def viewer_bin() -> Path:
+    """The viewer binary (not its Python wrapper). Imported here, not at the top: ``up``
+    uses this module's helpers without the ``monitor`` extra installed."""
+    import rerun_cli
+
+    return Path(rerun_cli.__file__).parent / "rerun"
 
 
 VIEWER_READY_S = 15.0
@@ -64,7 +68,7 @@ def serve_web(
     away before the caller's last flush); ``on_start`` runs in the child before the viewer
     (the caller's way to tie it to its own life, e.g. a parent-death signal).
     """
-    args = [str(VIEWER_BIN), "--serve-web", "--bind", LOOPBACK, "--port", str(grpc_port),
+    args = [str(viewer_bin()), "--serve-web", "--bind", LOOPBACK, "--port", str(grpc_port),
             "--web-viewer-port", str(web_port), "--server-memory-limit", "25%"]  # fmt: skip
     return _start(args, grpc_port, log_path, detach=True, on_start=on_start)
 
@@ -72,7 +76,7 @@ def serve_web(
 def spawn_native(grpc_port: int, log_path: Path | None = None) -> subprocess.Popen:
     """Open the native viewer listening on loopback; it is the user's window, so it is
     detached (own session) and outlives the caller."""
-    args = [str(VIEWER_BIN), "--bind", LOOPBACK, "--port", str(grpc_port),
+    args = [str(viewer_bin()), "--bind", LOOPBACK, "--port", str(grpc_port),
             "--expect-data-soon", "--memory-limit", "25%"]  # fmt: skip
     return _start(args, grpc_port, log_path, detach=True)
 
@@ -91,7 +95,7 @@ def _start(
             start_new_session=detach, preexec_fn=on_start,
         )  # fmt: skip
     except OSError as exc:
-        raise ViewerError(f"cannot start the Rerun viewer {VIEWER_BIN}: {exc}") from None
+        raise ViewerError(f"cannot start the Rerun viewer {args[0]}: {exc}") from None
     finally:
         if log_path is not None:
             out.close()  # type: ignore[union-attr]

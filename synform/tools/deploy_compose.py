@@ -1,13 +1,21 @@
 """A Docker Compose file for a scenario, generated so that it never drifts from it.
 
-One service per process (``emulator``, ``world``, ``monitor``, ``agent-<robot>``), all from
-the one image of ``deploy/Dockerfile``. The emulator is the Zenoh router and listens on
-``tcp/0.0.0.0:7447`` inside its container; every other service connects to it by its
-service name, ``tcp/emulator:7447`` (explicit endpoints, no multicast scouting: the
-distributed shell turns scouting off everywhere). The emulator reads the scenario (a file
+One service per process (``emulator``, ``world``, ``monitor``, ``agent-<robot>``), from the
+images of ``deploy/Dockerfile``: the monitor's (with Rerun) and one for everything else.
+The emulator is the Zenoh router and listens on ``tcp/0.0.0.0:7447`` inside its
+container; every other service connects to it by its service name, ``tcp/emulator:7447``
+(explicit endpoints, no multicast scouting: the distributed shell turns scouting off
+everywhere). The emulator reads the scenario (a file
 mounted from the host, or a name bundled in the image) and serves it; the other processes
 fetch it from the emulator, so each robot's clock skew is the scenario's. The compose file
 records the scenario's SHA-256, so a stale file is recognisable.
+
+Only the Compose specification's features are used, so docker compose, docker-compose 1.29
+and podman-compose read it alike. The file names no project (docker-compose 1.29 rejects a
+top-level ``name:`` and podman-compose 1.0.3 ignores it): the header says to pass ``-p``.
+Relative paths (the build context, a mounted scenario, a secrets folder) are relative to
+the file's own folder, as Compose resolves them. The world runs with ``--require-settle``,
+so ``--exit-code-from world`` fails a run whose formation never settled.
 
 With a secrets folder (``synform deploy secrets``), each service mounts only its own
 credentials file read-only (the emulator also its user dictionary) under
@@ -37,6 +45,8 @@ from synform.security.acl import ROUTER, agent_process
 from synform.security.credentials import DICTIONARY_FILE, process_file
 
 IMAGE = f"synform:{__version__}"
+MONITOR_IMAGE = f"synform-monitor:{__version__}"
+MONITOR_TARGET = "monitor"  # the Dockerfile's stage with Rerun
 PORT = 7447
 ROUTER_SERVICE = "emulator"
 ROUTER_ENDPOINT = f"tcp/{ROUTER_SERVICE}:{PORT}"
@@ -89,9 +99,9 @@ def agent_service(robot: str) -> str:
     return f"agent-{robot}"
 
 
-def _service(command: list[str], build: dict[str, Any], **extra: Any) -> dict[str, Any]:
+def _service(command: list[str], image: str, build: dict[str, Any], **extra: Any) -> dict[str, Any]:
     return {
-        "image": IMAGE,
+        "image": image,
         **build,
         "command": command,
         **extra,
@@ -124,7 +134,11 @@ def compose(
     """The compose document (pure). ``build_context``: the source tree, relative to the
     compose file's folder, or ``None`` when the image is built elsewhere; ``secrets_dir``:
     a folder from ``synform deploy secrets``, relative to it, or ``None`` (no logins)."""
-    build = {"build": {"context": build_context, "dockerfile": DOCKERFILE}} if build_context else {}
+    build: dict[str, Any] = {}
+    monitor_build: dict[str, Any] = {}
+    if build_context is not None:
+        build = {"build": {"context": build_context, "dockerfile": DOCKERFILE}}
+        monitor_build = {"build": {**build["build"], "target": MONITOR_TARGET}}
     connect = ["--connect", ROUTER_ENDPOINT, "--fleet", scn.fleet]
     client = {"depends_on": [ROUTER_SERVICE]}
     sets = [arg for item in source.overrides for arg in ("--set", item)]
@@ -136,6 +150,7 @@ def compose(
     def mounts(volumes: list[str]) -> dict[str, Any]:
         return {"volumes": volumes} if volumes else {}
 
+    runs = f"{RUNS_VOLUME}:{RUNS_MOUNT}"
     scenario_arg, scenario_mount = source.bundled, []
     if source.mount is not None:
         scenario_arg, scenario_mount = (
@@ -144,6 +159,7 @@ def compose(
         )
     emulator = _service(
         ["emulator", "--scenario", scenario_arg, *sets, "--listen", LISTEN_ENDPOINT, *login],
+        IMAGE,
         build,
         **mounts([*scenario_mount, *own(ROUTER)]),
         ports=[f"127.0.0.1:{PORT}:{PORT}"],
@@ -151,26 +167,32 @@ def compose(
     services: dict[str, Any] = {
         ROUTER_SERVICE: emulator,
         "world": _service(
-            ["world", *connect, *login, "--out", f"{RUNS_MOUNT}/{scn.name}"],
+            ["world", *connect, *login, "--require-settle", "--out", f"{RUNS_MOUNT}/{scn.name}"],
+            IMAGE,
             build,
             **client,
-            volumes=[f"{RUNS_VOLUME}:{RUNS_MOUNT}", *own("world")],
+            volumes=[runs, *own("world")],
         ),
         "monitor": _service(
-            ["monitor", *connect, *login], build, **client, **mounts(own("monitor"))
+            ["monitor", *connect, *login, "--save", f"{RUNS_MOUNT}/{scn.name}.rrd"],
+            MONITOR_IMAGE,
+            monitor_build,
+            **client,
+            volumes=[runs, *own("monitor")],
         ),
     }
     for rid in scn.robots:
         services[agent_service(rid)] = _service(
             ["agent", "--robot", rid, *connect, *login],
+            IMAGE,
             build,
             **client,
             **mounts(own(agent_process(rid))),
         )
     meta_secrets = {"secrets": secrets_dir} if secrets_dir is not None else {}
     return {
-        "name": project_name(scn),
         "x-synform": {
+            "project": project_name(scn),
             "scenario": source.label,
             "scenario_sha256": source.sha256,
             "overrides": list(source.overrides),
@@ -182,6 +204,31 @@ def compose(
         "networks": {NETWORK: {}},
         "volumes": {RUNS_VOLUME: {}},
     }
+
+
+class RelativePathsError(ValueError):
+    """A compose file with relative paths but no folder of its own to anchor them."""
+
+    def __init__(self, paths: list[str]) -> None:
+        super().__init__(
+            f"the compose file's paths ({', '.join(paths)}) are relative to its own folder, "
+            "and standard output has none: write it with --out FILE"
+        )
+
+
+def relative_paths(doc: Mapping[str, Any]) -> list[str]:
+    """The host paths in ``doc`` that are relative (to the compose file's folder): the
+    build contexts and bind-mount sources."""
+    out: list[str] = []
+    for svc in doc["services"].values():
+        context = svc.get("build", {}).get("context")
+        if context is not None and not context.startswith("/"):
+            out.append(context)
+        for volume in svc.get("volumes", []):
+            source = volume.split(":")[0]
+            if source.startswith(".") and source not in out:
+                out.append(source)
+    return sorted(set(out))
 
 
 def comments(scn: Scenario) -> dict[tuple[str, ...], str]:
@@ -254,17 +301,27 @@ def compose_yaml(
     compose_dir: Path,
     command_line: str,
     secrets_dir: str | None = None,
+    folderless: bool = False,
 ) -> str:
     """The compose file's text for ``scn``, to be written into ``compose_dir``
-    (``secrets_dir`` relative to it, as for :func:`compose`)."""
+    (``secrets_dir`` relative to it, as for :func:`compose`). ``folderless``: the text goes
+    where no folder anchors relative paths (standard output), so any raises
+    :class:`RelativePathsError`."""
     context = None
     if (REPO / DOCKERFILE).is_file():
         context = os.path.relpath(REPO, compose_dir.resolve())
+    project = project_name(scn)
     header = [
         f"Generated by `{command_line}`: do not edit, regenerate.",
         f"Scenario {scn.name!r}: {len(scn.robots)} robots, fleet {scn.fleet!r}.",
-        "Run: docker compose -f <this file> up --build --abort-on-container-exit "
+        "Run it under a project name given with -p (the file names none); relative paths",
+        "are relative to this file's folder:",
+        f"  docker compose -p {project} -f <this file> up --build --abort-on-container-exit "
         "--exit-code-from world",
+        f"  podman-compose -p {project} -f <this file> up --build --abort-on-container-exit "
+        "--exit-code-from world",
+        f"then `... -p {project} -f <this file> down -v` (podman-compose 1.0.3 leaves the",
+        f"network: `podman network rm {project}_{NETWORK}`).",
         "Multi-machine deployments and credentials: docs/deployment.md.",
     ]
     if secrets_dir is not None:
@@ -272,4 +329,8 @@ def compose_yaml(
             f"Credentials: each service mounts only its own file from {secrets_dir}/ (made by",
             "`synform deploy secrets`, readable by the image's user, uid 10001).",
         ]
-    return render(compose(scn, source, context, secrets_dir), header, comments(scn))
+    doc = compose(scn, source, context, secrets_dir)
+    relative = relative_paths(doc)
+    if folderless and relative:
+        raise RelativePathsError(relative)
+    return render(doc, header, comments(scn))
