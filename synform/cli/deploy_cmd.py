@@ -10,9 +10,18 @@ import click
 from rich.table import Table
 
 from synform.cli.common import config_errors, console, fail, set_option
+from synform.cli.runtime_common import (
+    EXIT_RUNTIME,
+    connect_option,
+    connect_timeout_option,
+    fleet_option,
+    runtime_errors,
+)
+from synform.runtime.realtime import stop_on_signals
 from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
-from synform.security.acl import ROUTER, client_processes
+from synform.security.acl import ROUTER, agent_process, client_processes
 from synform.security.credentials import DICTIONARY_FILE, SecurityError, write_secrets
+from synform.tools.acl_check import check_acl
 from synform.tools.deploy_compose import (
     RelativePathsError,
     agent_service,
@@ -125,3 +134,40 @@ def secrets(scenario: str, overrides: tuple[str, ...], out_dir: Path, force: boo
     for process in client_processes(scn):
         table.add_row(process, str(files[process]))
     console.print(table)
+
+
+@deploy.command("check-acl")
+@click.option("--robot", required=True, help="Whose credentials to probe with (agent/ROBOT).")
+@connect_option
+@fleet_option
+@connect_timeout_option
+@click.option(
+    "--secrets",
+    "secrets_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="A folder holding agent/ROBOT.json and monitor.json (`synform deploy secrets`).",
+)
+@config_errors
+@runtime_errors
+def check_acl_cmd(
+    robot: str, endpoint: str, fleet: str, connect_timeout_s: float, secrets_dir: Path
+) -> None:
+    """Against a running, secured router: log in as ROBOT's agent and put as every other
+    robot, on every link and every pose, while the monitor's session watches. Exits 1 if
+    any such put arrived (the router's access control let ROBOT impersonate another)."""
+    check = check_acl(endpoint, fleet, robot, secrets_dir, connect_timeout_s, stop_on_signals())
+    if check is None:
+        return
+    if check.arrived:
+        fail(
+            f"{agent_process(robot)} could put on {len(check.arrived)} of {len(check.forged)} "
+            f"keys it must not: {', '.join(check.arrived)}",
+            EXIT_RUNTIME,
+        )
+    console.print(
+        f"{agent_process(robot)}'s credentials: none of {len(check.forged)} forged puts "
+        f"(other robots' tx, cmd and telemetry, every link and pose) reached the monitor; "
+        f"its own tx did",
+        highlight=False,
+    )
