@@ -24,8 +24,8 @@ services:
     build:
       context: ".."
       dockerfile: "deploy/Dockerfile"
-    command: ["emulator", "--scenario", "/etc/synform/scenario.toml", "--listen", "tcp/0.0.0.0:7447", "--secrets", "/run/synform/secrets"]
-    volumes: ["../configs/default.toml:/etc/synform/scenario.toml:ro", "./secrets/emulator.json:/run/synform/secrets/emulator.json:ro", "./secrets/usrpwd.txt:/run/synform/secrets/usrpwd.txt:ro"]
+    command: ["emulator", "--scenario", "/etc/synform/default.toml", "--listen", "tcp/0.0.0.0:7447", "--secrets", "/run/synform/secrets"]
+    volumes: ["../configs/default.toml:/etc/synform/default.toml:ro", "./secrets/emulator.json:/run/synform/secrets/emulator.json:ro", "./secrets/usrpwd.txt:/run/synform/secrets/usrpwd.txt:ro"]
     ports: ["127.0.0.1:7447:7447"]
     environment:
       PYTHONUNBUFFERED: "1"

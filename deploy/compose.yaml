@@ -21,8 +21,8 @@ services:
     build:
       context: ".."
       dockerfile: "deploy/Dockerfile"
-    command: ["emulator", "--scenario", "/etc/synform/scenario.toml", "--listen", "tcp/0.0.0.0:7447"]
-    volumes: ["../configs/default.toml:/etc/synform/scenario.toml:ro"]
+    command: ["emulator", "--scenario", "/etc/synform/default.toml", "--listen", "tcp/0.0.0.0:7447"]
+    volumes: ["../configs/default.toml:/etc/synform/default.toml:ro"]
     ports: ["127.0.0.1:7447:7447"]
     environment:
       PYTHONUNBUFFERED: "1"

@@ -25,7 +25,7 @@ from synform.tools.deploy_compose import (
     MONITOR_IMAGE,
     MONITOR_TARGET,
     ROUTER_ENDPOINT,
-    SCENARIO_MOUNT,
+    SCENARIO_DIR,
     ScenarioSource,
     compose,
     compose_yaml,
@@ -68,7 +68,8 @@ def test_the_compose_file_matches_its_scenario(configs: Path) -> None:
     assert emulator[0] == "emulator" and _arg(emulator, "--listen") == LISTEN_ENDPOINT
     host, container, mode = services["emulator"]["volumes"][0].split(":")
     assert (CHECKED_IN.parent / host).resolve() == (configs / "default.toml").resolve()
-    assert container == _arg(emulator, "--scenario") == SCENARIO_MOUNT and mode == "ro"
+    assert container == _arg(emulator, "--scenario") == f"{SCENARIO_DIR}/default.toml"
+    assert mode == "ro"
     assert [n for n, s in services.items() if "ports" in s] == ["emulator"]
     assert services["emulator"]["ports"] == ["127.0.0.1:7447:7447"]
 

@@ -77,6 +77,10 @@ class AgentProcess:
             epoch=new_epoch() if epoch is None else epoch,
             timer=time.perf_counter,
         )
+        spec = self.core.spec
+        if spec.controller == "mpc":  # a compiled solver or why not, for the deployment's log
+            how = spec.mpc_compiled[1] if spec.mpc_compiled else "interpreted (as configured)"
+            log.info("%s: MPC solver %s", rid, how)
         self.drops = DropLog(logging.getLogger(f"synform.agent.{rid}"))
         self._inbox: deque[Received] = deque()
         self._t0: float | None = None  # monotonic time of this agent's T = 0

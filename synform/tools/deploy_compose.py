@@ -51,7 +51,7 @@ PORT = 7447
 ROUTER_SERVICE = "emulator"
 ROUTER_ENDPOINT = f"tcp/{ROUTER_SERVICE}:{PORT}"
 LISTEN_ENDPOINT = f"tcp/0.0.0.0:{PORT}"
-SCENARIO_MOUNT = "/etc/synform/scenario.toml"
+SCENARIO_DIR = "/etc/synform"  # a mounted scenario keeps its file name: its name is the stem
 RUNS_MOUNT = "/runs"  # owned by the image's user; `docker compose cp world:/runs .` copies out
 RUNS_VOLUME = "runs"
 NETWORK = "fleet"
@@ -153,10 +153,8 @@ def compose(
     runs = f"{RUNS_VOLUME}:{RUNS_MOUNT}"
     scenario_arg, scenario_mount = source.bundled, []
     if source.mount is not None:
-        scenario_arg, scenario_mount = (
-            SCENARIO_MOUNT,
-            [f"{bind_source(source.mount)}:{SCENARIO_MOUNT}:ro"],
-        )
+        scenario_arg = f"{SCENARIO_DIR}/{Path(source.mount).name}"
+        scenario_mount = [f"{bind_source(source.mount)}:{scenario_arg}:ro"]
     emulator = _service(
         ["emulator", "--scenario", scenario_arg, *sets, "--listen", LISTEN_ENDPOINT, *login],
         IMAGE,
