@@ -9,14 +9,7 @@ import click
 from synform import assembly
 from synform.agents.clock import SkewedClock
 from synform.cli.common import config_errors, fail
-from synform.cli.runtime_common import (
-    connect_option,
-    connect_timeout_option,
-    fleet_option,
-    runtime_errors,
-    secrets_option,
-    setup_logging,
-)
+from synform.cli.runtime_common import client_options, runtime_errors, setup_logging
 from synform.runtime.agent_process import AgentProcess
 from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
@@ -27,10 +20,7 @@ from synform.security.acl import agent_process
 @click.option(
     "--robot", "rid", required=True, help="The robot id (a key of the scenario's robots)."
 )
-@connect_option
-@fleet_option
-@connect_timeout_option
-@secrets_option
+@client_options
 @click.option(
     "--clock-offset",
     "offset_s",

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from synform.cli.common import config_errors, console, fail, load, set_option
+from synform.cli.common import config_errors, console, fail, file_option, load, set_option
 from synform.cli.runtime_common import EXIT_RUNTIME
 from synform.observe.run_folder import write_json
 from synform.tools import formation_gen
@@ -16,12 +16,10 @@ from synform.tools.bench import mpc as bench_mpc
 from synform.tools.bench import scale as bench_scale
 from synform.tools.bench import sim_speed, soak
 
-json_option = click.option(
+json_option = file_option(
     "--json",
     "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the results here.",
+    "Write the results here.",
 )
 
 
@@ -150,12 +148,10 @@ def scale(n_agents: int, duration_s: float, branching: int, json_path: Path | No
     show_default=True,
     help="Seconds of true time.",
 )
-@click.option(
+@file_option(
     "--plan",
     "plan_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Chaos plan repeated every 150 s (default: configs/chaos/soak.toml).",
+    "Chaos plan repeated every 150 s (default: configs/chaos/soak.toml).",
 )
 @click.option("--listen", "endpoint", default="tcp/127.0.0.1:7457", show_default=True)
 @json_option

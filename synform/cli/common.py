@@ -40,19 +40,27 @@ def config_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-metrics_json_option = click.option(
+def file_option(flag: str, dest: str, help: str) -> Callable[[Any], Any]:
+    """An optional option naming a file (``None`` when not given)."""
+    kind = click.Path(dir_okay=False, path_type=Path)
+    return click.option(flag, dest, type=kind, default=None, help=help)
+
+
+def folder_option(flag: str, dest: str, help: str) -> Callable[[Any], Any]:
+    """An optional option naming a folder (``None`` when not given)."""
+    kind = click.Path(file_okay=False, path_type=Path)
+    return click.option(flag, dest, type=kind, default=None, help=help)
+
+
+metrics_json_option = file_option(
     "--json",
     "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the metrics JSON (docs/metrics.md) here.",
+    "Write the metrics JSON (docs/metrics.md) here.",
 )
-run_dir_option = click.option(
+run_dir_option = folder_option(
     "--out",
     "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Write a run folder (metrics, time series, events; docs/run_folder.md) here.",
+    "Write a run folder (metrics, time series, events; docs/run_folder.md) here.",
 )
 
 set_option = click.option(

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from synform.cli.common import config_errors, console, fail, set_option
+from synform.cli.common import config_errors, console, fail, file_option, folder_option, set_option
 from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
 from synform.security.acl import ROUTER, client_processes
 from synform.security.credentials import DICTIONARY_FILE, SecurityError, write_secrets
@@ -45,19 +45,15 @@ def compose_text(
 @deploy.command("compose")
 @click.argument("scenario")
 @set_option
-@click.option(
+@file_option(
     "--out",
     "out",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the compose file here (default: standard output).",
+    "Write the compose file here (default: standard output).",
 )
-@click.option(
+@folder_option(
     "--secrets",
     "secrets_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="A `synform deploy secrets` folder: each service mounts its own file and logs in.",
+    "A `synform deploy secrets` folder: each service mounts its own file and logs in.",
 )
 @config_errors
 def compose(

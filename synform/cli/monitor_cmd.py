@@ -10,15 +10,8 @@ from typing import Any
 import click
 
 from synform import wire
-from synform.cli.common import err_console, fail
-from synform.cli.runtime_common import (
-    connect_option,
-    connect_timeout_option,
-    fleet_option,
-    runtime_errors,
-    secrets_option,
-    setup_logging,
-)
+from synform.cli.common import err_console, fail, file_option
+from synform.cli.runtime_common import client_options, runtime_errors, setup_logging
 from synform.observe.recording import FormationLogger, close_recording, open_recording
 from synform.observe.viewer import (
     ViewerError,
@@ -41,16 +34,11 @@ def _port(value: int | None) -> int:
 
 
 @click.command("monitor")
-@connect_option
-@fleet_option
-@connect_timeout_option
-@secrets_option
-@click.option(
+@client_options
+@file_option(
     "--save",
     "save_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Keep a complete recording in this .rrd file (closed cleanly on SIGINT/SIGTERM).",
+    "Keep a complete recording in this .rrd file (closed cleanly on SIGINT/SIGTERM).",
 )
 @click.option("--web", is_flag=True, help="Serve the web viewer on 127.0.0.1 and print its URL.")
 @click.option("--spawn", is_flag=True, help="Open the native viewer (needs a display).")

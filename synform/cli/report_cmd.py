@@ -7,17 +7,15 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-from synform.cli.common import console, fail
+from synform.cli.common import console, fail, folder_option
 
 
 @click.command("report")
 @click.argument("run_dir", type=click.Path(path_type=Path))
-@click.option(
+@folder_option(
     "--out",
     "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Where the PNGs and index.html go (default: RUN_DIR/report).",
+    "Where the PNGs and index.html go (default: RUN_DIR/report).",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def report(run_dir: Path, out_dir: Path | None, quiet: bool) -> None:

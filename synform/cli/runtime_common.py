@@ -8,13 +8,12 @@ import functools
 import logging
 import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import click
 
 from synform import wire
-from synform.cli.common import EXIT_CONFIG, fail
+from synform.cli.common import EXIT_CONFIG, fail, folder_option
 from synform.runtime.supervisor import EXIT_RUNTIME
 from synform.runtime.transport import DEFAULT_ENDPOINT, EndpointError, TransportError
 from synform.security.credentials import SecurityError
@@ -41,12 +40,10 @@ connect_timeout_option = click.option(
     help="Seconds to keep trying to reach the router and fetch the scenario.",
 )
 
-secrets_option = click.option(
+secrets_option = folder_option(
     "--secrets",
     "secrets_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Folder written by `synform deploy secrets`: log in with this process's own "
+    "Folder written by `synform deploy secrets`: log in with this process's own "
     "credentials (the emulator: enforce the access control). docs/deployment.md.",
 )
 
@@ -73,3 +70,11 @@ def runtime_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             fail(str(exc), EXIT_RUNTIME)
 
     return wrapper
+
+
+def client_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """What every client of a running fleet takes: the router's endpoint, the fleet, how
+    long to keep trying to reach it, and its credentials."""
+    for option in (secrets_option, connect_timeout_option, fleet_option, connect_option):
+        fn = option(fn)
+    return fn

@@ -10,6 +10,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from synform.cli.common import (
     config_errors,
     console,
+    file_option,
     load,
     metrics_json_option,
     run_dir_option,
@@ -35,12 +36,10 @@ from synform.sim.simulator import simulate
 @set_option
 @metrics_json_option
 @run_dir_option
-@click.option(
+@file_option(
     "--record",
     "record_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write a Rerun recording (.rrd) of the run here (docs/monitoring.md).",
+    "Write a Rerun recording (.rrd) of the run here (docs/monitoring.md).",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @config_errors

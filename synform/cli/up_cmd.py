@@ -15,6 +15,8 @@ from synform.cli.common import (
     console,
     err_console,
     fail,
+    file_option,
+    folder_option,
     load,
     metrics_json_option,
     set_option,
@@ -37,12 +39,10 @@ from synform.scenario.loading import resolve_scenario
 @click.option("--seed", type=int, default=None, help="Seed of the link models.")
 @set_option
 @metrics_json_option
-@click.option(
+@folder_option(
     "--out",
     "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Write a run folder here (with every process's log in logs/).",
+    "Write a run folder here (with every process's log in logs/).",
 )
 @click.option(
     "--listen",
@@ -67,12 +67,10 @@ from synform.scenario.loading import resolve_scenario
     help="Watch live in Rerun: the native viewer where a display exists, else the web "
     "viewer on 127.0.0.1 (its URL is printed).",
 )
-@click.option(
+@file_option(
     "--record",
     "record_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Keep a complete Rerun recording here (with --monitor and --out: OUT/run.rrd).",
+    "Keep a complete Rerun recording here (with --monitor and --out: OUT/run.rrd).",
 )
 @click.option(
     "--secure",
@@ -80,19 +78,15 @@ from synform.scenario.loading import resolve_scenario
     help="Per-process credentials and the router's least-privilege ACL, generated for "
     "this run into a private temporary folder and deleted at its end.",
 )
-@click.option(
+@folder_option(
     "--secrets",
     "secrets_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Like --secure, with the credentials of this `synform deploy secrets` folder.",
+    "Like --secure, with the credentials of this `synform deploy secrets` folder.",
 )
-@click.option(
+@file_option(
     "--chaos",
     "chaos_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="A chaos plan (TOML): process kills and restarts, clock steps, garbage floods "
+    "A chaos plan (TOML): process kills and restarts, clock steps, garbage floods "
     "during the run (docs/reliability.md).",
 )
 @config_errors

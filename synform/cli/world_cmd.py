@@ -7,14 +7,7 @@ from pathlib import Path
 import click
 
 from synform.cli.common import config_errors, console, metrics_json_option, run_dir_option
-from synform.cli.runtime_common import (
-    connect_option,
-    connect_timeout_option,
-    fleet_option,
-    runtime_errors,
-    secrets_option,
-    setup_logging,
-)
+from synform.cli.runtime_common import client_options, runtime_errors, setup_logging
 from synform.observe.run_folder import write_json, write_run
 from synform.observe.summary import summary_table
 from synform.runtime.connect import join_fleet, process_overlay
@@ -23,10 +16,7 @@ from synform.runtime.world_process import WorldProcess
 
 
 @click.command("world")
-@connect_option
-@fleet_option
-@connect_timeout_option
-@secrets_option
+@client_options
 @metrics_json_option
 @run_dir_option
 @click.option(
