@@ -4,7 +4,9 @@ The root robot tracks a *virtual leader* that sits at its own pose and moves wit
 reference ``(v_r, ω_r)``, with ``ρ_d = φ_d = 0``; a follower tracks its leader's state
 for this instant as its delay strategy (``agents.delay``) reconstructs it. Each tick:
 pose -> leader state -> error (eq. 10) -> controller -> command, and the robot's own
-predicted trajectory goes out as its message (Fig. 6).
+predicted trajectory goes out as its message (Fig. 6). With the slot reference the error is
+taken against the slot's own path, previewed over the horizon from the leader's predicted
+rows (docs/control.md).
 
 Pure: the caller passes the time, the measured pose and the received messages.
 """
@@ -21,7 +23,8 @@ import numpy as np
 from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
 from synform.agents.control.mpc import MpcController, MpcParams
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
-from synform.agents.tracking_error import tracking_error
+from synform.agents.delay.prediction import preview
+from synform.agents.tracking_error import slot_pose, slot_twists, tracking_error
 from synform.messages import Received, StateMsg
 from synform.sim_world.unicycle import rollout
 
@@ -41,6 +44,7 @@ class AgentSpec:
     io: IoLinearizationParams = field(default_factory=IoLinearizationParams)
     delay: DelayParams = field(default_factory=lambda: DelayParams(0, 0, 0.1, 10))
     mpc_compiled: tuple[Any, str] | None = None  # the shell's compiled solver (MpcController)
+    slot_blend_mps: float = 0.1  # slot reference: below this forward speed, leader's heading
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,10 +111,13 @@ class UnifiedAgent:
             commands = self._hold(n) if hold else self._brake(n)
         else:
             action = "control"
-            leader_pose = (float(leader[0]), float(leader[1]), float(leader[2]))
-            leader_vel = (float(leader[3]), float(leader[4]))
-            error = tracking_error(pose, leader_pose, rho, phi, spec.mpc.d_m)
-            commands, solve_ms = self._control(pose, leader_pose, leader_vel, error, rho, phi)
+            if self._mpc is not None and spec.mpc.reference == "slot":
+                error, commands, solve_ms = self._track(pose, leader, estimate, rho, phi)
+            else:
+                leader_pose = (float(leader[0]), float(leader[1]), float(leader[2]))
+                leader_vel = (float(leader[3]), float(leader[4]))
+                error = tracking_error(pose, leader_pose, rho, phi, spec.mpc.d_m)
+                commands, solve_ms = self._control(pose, leader_pose, leader_vel, error, rho, phi)
             if commands is None:
                 action, commands = "brake", self._brake(n)
 
@@ -125,14 +132,32 @@ class UnifiedAgent:
         )
         return TickResult(self.velocity, msg, action, error, estimate, solve_ms, dropped)
 
+    def _track(self, pose, leader, estimate, rho, phi):
+        """The slot reference: the error against the slot's pose and the slot's path over
+        the horizon, from the leader's predicted rows (the root: its constant reference)."""
+        spec, p, d = self.spec, self.spec.mpc, self.spec.delay
+        if estimate is None or estimate.traj is None:
+            traj, ahead = leader[None, :], 0.0
+        else:
+            traj, ahead = estimate.traj, estimate.ahead_steps
+        rows = preview(traj, ahead, p.period_s, p.horizon, d.max_ahead_steps, d.stop_steps)
+        target = slot_pose(tuple(rows[0]), rho, phi, spec.slot_blend_mps)
+        error = tracking_error(pose, target, 0.0, 0.0, p.d_m)
+        twists = slot_twists(rows, rho, phi, p.period_s, spec.slot_blend_mps)
+        assert self._mpc is not None
+        return (error, *self._checked(self._mpc.track(error, self.velocity, twists)))
+
+    def _checked(self, sol):
+        """``(commands, solve_ms)``; commands None (the caller brakes) if not finite."""
+        if not np.isfinite(sol.commands).all():
+            self.solver_failures += 1
+            return None, sol.solve_ms
+        return sol.commands, sol.solve_ms
+
     def _control(self, pose, leader_pose, leader_vel, error, rho, phi):
         spec = self.spec
         if self._mpc is not None:
-            sol = self._mpc.solve(error, self.velocity, leader_vel, rho, phi)
-            if not np.isfinite(sol.commands).all():
-                self.solver_failures += 1
-                return None, sol.solve_ms
-            return sol.commands, sol.solve_ms
+            return self._checked(self._mpc.solve(error, self.velocity, leader_vel, rho, phi))
         v, w = io_linearization_command(pose, leader_pose, leader_vel, rho, phi, spec.io)
         # Eq. 31 has no prediction: assume the command is kept over the horizon.
         return np.tile([v, w], (spec.mpc.horizon, 1)), None

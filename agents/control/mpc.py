@@ -1,10 +1,15 @@
 """Receding-horizon controller of Fig. 5, in CasADi: accelerations are the inputs.
 
-State ``(e_x, e_y, e_θ, v_i, ω_i)``, parameters ``(v_j, ω_j, ρ_d, φ_d, d)``, controls
-``(a_v, a_ω)``. Discretised so that it matches what the robot really does (zero-order-hold
-velocity commands): over period k the robot applies ``c_k = (v_k + a_v,k·δ, ω_k + a_ω,k·δ)``,
-which becomes the next velocity state, and the error evolves by eq. 11 under ``c_k``
-(one RK4 step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
+State ``(e_x, e_y, e_θ, v_i, ω_i)``, controls ``(a_v, a_ω)``. Two references
+(``MpcParams.reference``, docs/control.md): ``"paper"`` has Fig. 5's parameters
+``(v_j, ω_j, ρ_d, φ_d, d)`` for the whole horizon and eq. 11 as the model; ``"slot"`` has
+the slot's ``(v_s, u_s, ω_s)`` for every period, the moving-frame error rates as the model,
+and also weighs the command's deviation from the slot's velocity.
+
+Discretised so that it matches what the robot really does (zero-order-hold velocity
+commands): over period k the robot applies ``c_k = (v_k + a_v,k·δ, ω_k + a_ω,k·δ)``, which
+becomes the next velocity state, and the error evolves by the model under ``c_k`` (one RK4
+step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
 Fig. 5 puts the R weights on ``W(0,0)``: a typo; they weigh the accelerations here.
 
 The NLP is solved by CasADi's ``sqpmethod`` with the ``qrqp`` QP solver, warm-started
@@ -22,9 +27,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from synform.agents.tracking_error import error_rates
+from synform.agents.tracking_error import error_rates, frame_error_rates
 
-NX, NU, NP = 5, 2, 10  # states, controls, parameters (x0 + v_j, w_j, rho, phi, d)
+NX, NU = 5, 2  # states, controls
+NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
+NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
+REFERENCES = ("paper", "slot")
 
 
 @dataclass(frozen=True)
@@ -41,6 +49,8 @@ class MpcParams:
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
     max_iter: int = 25
+    reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
+    q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,20 +62,28 @@ class MpcSolution:
     status: str
 
 
-def _discrete_model(p: MpcParams) -> ca.Function:
+def _paper_rates(e: ca.SX, v: ca.SX, w: ca.SX, par: ca.SX) -> ca.SX:
+    """Eq. 11; ``par = (v_j, ω_j, ρ_d, φ_d, d)``."""
+    args = [par[i] for i in range(NP_PAPER)]
+    return ca.vertcat(*error_rates(e[0], e[1], e[2], v, w, *args, sin=ca.sin, cos=ca.cos))
+
+
+def _slot_rates(e: ca.SX, v: ca.SX, w: ca.SX, par: ca.SX) -> ca.SX:
+    """The slot reference's error dynamics; ``par = (v_s, u_s, ω_s, d)``."""
+    args = [par[i] for i in range(NP_STAGE + 1)]
+    return ca.vertcat(*frame_error_rates(e[0], e[1], e[2], v, w, *args, sin=ca.sin, cos=ca.cos))
+
+
+def _discrete_model(p: MpcParams, rates: Callable, n_par: int) -> ca.Function:
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
-    par = ca.SX.sym("par", 5)  # v_j, w_j, rho_d, phi_d, d
+    par = ca.SX.sym("par", n_par)
     dt = p.period_s
     v_new = x[3] + u[0] * dt
     w_new = x[4] + u[1] * dt
 
     def f(e: ca.SX) -> ca.SX:
-        return ca.vertcat(
-            *error_rates(
-                e[0], e[1], e[2], v_new, w_new, *[par[i] for i in range(5)], sin=ca.sin, cos=ca.cos
-            )
-        )
+        return rates(e, v_new, w_new, par)
 
     e = x[:3]
     k1 = f(e)
@@ -76,25 +94,44 @@ def _discrete_model(p: MpcParams) -> ca.Function:
     return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new)])
 
 
+def n_params(p: MpcParams) -> int:
+    """Length of the NLP's parameter vector for ``p.reference``."""
+    return NX + NP_PAPER if p.reference == "paper" else NX + 1 + NP_STAGE * p.horizon
+
+
 @functools.lru_cache(maxsize=8)
 def nlp_solver(p: MpcParams) -> ca.Function:
     """The interpreted NLP solver for ``p``; built once per process and parameter set
     (robots with the same parameters share it: warm starts live in each controller)."""
     n = p.horizon
-    step = _discrete_model(p)
     xs = ca.SX.sym("X", NX, n + 1)
     us = ca.SX.sym("U", NU, n)
-    par = ca.SX.sym("P", NP)
-    q, r, qn = (ca.DM(w) for w in (p.q, p.r, p.q_terminal))
+    par = ca.SX.sym("P", n_params(p))
+    if p.reference == "paper":
+        step = _discrete_model(p, _paper_rates, NP_PAPER)
+        stages = [par[NX:]] * n
+    elif p.reference == "slot":
+        step = _discrete_model(p, _slot_rates, NP_STAGE + 1)
+        first = NX + 1
+        stages = [
+            ca.vertcat(par[first + NP_STAGE * k : first + NP_STAGE * (k + 1)], par[NX])
+            for k in range(n)
+        ]
+    else:
+        raise ValueError(f"controller.reference: unknown {p.reference!r} (use 'paper' or 'slot')")
+    q, r, qn, qv = (ca.DM(w) for w in (p.q, p.r, p.q_terminal, p.q_velocity))
     cost = 0
     g = [xs[:, 0] - par[:NX]]
     for k in range(n):
         cost += ca.dot(q, xs[:3, k] ** 2) + ca.dot(r, us[:, k] ** 2)
-        g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], par[NX:]))
+        if p.reference == "slot":  # the command c_k against the slot's (v_s, ω_s)
+            cost += ca.dot(qv, (xs[3:, k + 1] - stages[k][[0, 2]]) ** 2)
+        g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], stages[k]))
     cost += ca.dot(qn, xs[:3, n] ** 2)
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     nlp = {"x": w, "f": cost, "g": ca.vertcat(*g), "p": par}
-    return ca.nlpsol("mpc", _solver_plugin(p), nlp, _options(p))
+    name = "mpc" if p.reference == "paper" else f"mpc_{p.reference}"
+    return ca.nlpsol(name, _solver_plugin(p), nlp, _options(p))
 
 
 def _solver_plugin(p: MpcParams) -> str:
@@ -189,10 +226,28 @@ class MpcController:
         rho_d: float,
         phi_d: float,
     ) -> MpcSolution:
-        """Solve Fig. 5's problem from the current error and velocity."""
+        """Fig. 5's problem (the paper's reference) from the current error and velocity."""
         p = self.params
-        n = p.horizon
+        assert p.reference == "paper", "the slot reference is solved by track()"
         par = np.array((*error, *own_velocity, *leader_velocity, rho_d, phi_d, p.d_m))
+        return self._solve(par)
+
+    def track(
+        self,
+        error: tuple[float, float, float],
+        own_velocity: tuple[float, float],
+        twists: np.ndarray,
+    ) -> MpcSolution:
+        """The slot reference: ``error`` against the slot's pose, ``twists`` the slot's
+        ``(v_s, u_s, ω_s)`` over each of the N periods (``slot_twists``)."""
+        p = self.params
+        assert p.reference == "slot", "the paper's reference is solved by solve()"
+        assert twists.shape == (p.horizon, NP_STAGE)
+        return self._solve(np.concatenate(((*error, *own_velocity, p.d_m), twists.ravel())))
+
+    def _solve(self, par: np.ndarray) -> MpcSolution:
+        """One solve; ``par`` starts with ``x0 = (e, v_i, ω_i)``."""
+        n = self.params.horizon
         # Warm start: the previous solution shifted one period; its first state is x0.
         w0, prev, nx = self._w_init, self._w0, self._nx_all
         w0[:NX] = par[:NX]

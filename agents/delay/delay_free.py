@@ -10,7 +10,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from synform.agents.delay.prediction import state_ahead
-from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status
+from synform.agents.delay.source import (
+    DelayParams,
+    LeaderEstimate,
+    LeaderSource,
+    Status,
+    reach_status,
+)
 from synform.messages import Received, StateMsg
 
 
@@ -33,6 +39,6 @@ class DelayFree(LeaderSource):
             return LeaderEstimate(None, Status.WAITING)
         p = self.params
         ahead = float(max(0, round((local_time_s - m.stime_s) / p.period_s)))
-        state = state_ahead(m.traj, ahead, p.period_s, p.max_ahead_steps)
-        status = Status.FRESH if state is not None else Status.STALE
-        return LeaderEstimate(state, status, m.seq, ahead)
+        state = state_ahead(m.traj, ahead, p.period_s, p.max_ahead_steps, p.stop_steps)
+        status = reach_status(Status.FRESH, state, ahead, p)
+        return LeaderEstimate(state, status, m.seq, ahead, traj=m.traj)

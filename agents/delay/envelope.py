@@ -33,7 +33,14 @@ from dataclasses import dataclass
 
 from synform.agents.delay.msg_ring import MsgRing
 from synform.agents.delay.prediction import state_ahead
-from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status, SyncState
+from synform.agents.delay.source import (
+    DelayParams,
+    LeaderEstimate,
+    LeaderSource,
+    Status,
+    SyncState,
+    reach_status,
+)
 from synform.messages import Received, StateMsg
 
 WINDOW_S = 120.0  # messages older than this stop constraining the envelope
@@ -369,9 +376,8 @@ class EnvelopeSync(LeaderSource):
             # the horizon: use its end, a lag of under one period (Alg. 3's lag, always).
             ahead = float(p.max_ahead_steps)
             self.counters["horizon_clamp"] += 1
-        state = state_ahead(msg.traj, ahead, d, p.max_ahead_steps)
+        state = state_ahead(msg.traj, ahead, d, p.max_ahead_steps, p.stop_steps)
         # FRESH: the message meant for now (sent D̄ periods ago) or a newer one was there.
         status = Status.FRESH if msg.seq >= now_seq - p.dmax_steps else Status.PREDICTED
-        if state is None:
-            status = Status.STALE
-        return LeaderEstimate(state, status, msg.seq, ahead, sync=sync)
+        status = reach_status(status, state, ahead, p)
+        return LeaderEstimate(state, status, msg.seq, ahead, sync=sync, traj=msg.traj)

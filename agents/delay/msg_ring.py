@@ -16,7 +16,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from synform.agents.delay.prediction import state_ahead
-from synform.agents.delay.source import DelayParams, LeaderEstimate, LeaderSource, Status
+from synform.agents.delay.source import (
+    DelayParams,
+    LeaderEstimate,
+    LeaderSource,
+    Status,
+    reach_status,
+)
 from synform.messages import Received, StateMsg
 
 
@@ -100,10 +106,9 @@ class RingSource(LeaderSource):
         if msg is None:
             return LeaderEstimate(None, Status.WAITING, idx=self.idx, syn_point=syn_point)
         ahead = self.lead_steps + (want - msg.seq)
-        state = state_ahead(msg.traj, ahead, p.period_s, p.max_ahead_steps)
-        if state is None:
-            status = Status.STALE
-        return LeaderEstimate(state, status, msg.seq, ahead, self.idx, syn_point)
+        state = state_ahead(msg.traj, ahead, p.period_s, p.max_ahead_steps, p.stop_steps)
+        status = reach_status(status, state, ahead, p)
+        return LeaderEstimate(state, status, msg.seq, ahead, self.idx, syn_point, traj=msg.traj)
 
     def _advance(self) -> None:
         """End of the sampling instant: ``idx ← (idx + 1) mod size``."""

@@ -23,4 +23,4 @@ class NaiveLatest(LeaderSource):
         if not inbox:
             return LeaderEstimate(None, Status.HOLD)
         m = inbox[-1].msg  # "the latest one": last to arrive
-        return LeaderEstimate(m.traj[0].copy(), Status.FRESH, m.seq, 0.0)
+        return LeaderEstimate(m.traj[0].copy(), Status.FRESH, m.seq, 0.0, traj=m.traj)

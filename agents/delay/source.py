@@ -18,6 +18,7 @@ class Status(StrEnum):
     WAITING = "waiting"  # nothing usable has arrived yet (start-up)
     STALE = "stale"  # data existed but is too old to predict from: stop safely
     HOLD = "hold"  # naive mode only: no message this instant, keep the previous command
+    STOPPING = "stopping"  # too old to extrapolate: the leader is assumed to glide to a stop
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,6 +30,7 @@ class DelayParams:
     period_s: float  # δ
     max_ahead_steps: int  # furthest index along a leader trajectory it may evaluate
     max_drift_ppm: float = 200.0  # bound on the two clocks' relative rate (envelope only)
+    stop_steps: float | None = None  # past max_ahead: glide to a stop over this many periods
 
     def __post_init__(self) -> None:
         assert 0 <= self.dmin_steps <= self.dmax_steps, "0 <= Dmin <= Dmax"
@@ -55,6 +57,14 @@ class LeaderEstimate:
     idx: int | None = None  # the buffer index (Alg. 2/3's idx), where there is one
     syn_point: bool = False  # this instant was a syn point (Alg. 3)
     sync: SyncState | None = None  # modes that estimate the offset (envelope) report it here
+    traj: np.ndarray | None = None  # the trajectory ``state`` was read from (the preview)
+
+
+def reach_status(status: Status, state: np.ndarray | None, ahead: float, p: DelayParams) -> Status:
+    """``status`` unless the state lies beyond the prediction's reach: stale or stopping."""
+    if state is None:
+        return Status.STALE
+    return Status.STOPPING if ahead > p.max_ahead_steps else status
 
 
 class LeaderSource:
@@ -96,6 +106,8 @@ class LeaderSource:
             self.counters["miss"] += 1
         elif est.status is Status.STALE:
             self.counters["stale"] += 1
+        elif est.status is Status.STOPPING:
+            self.counters["stopping"] += 1
         if est.syn_point:
             self.counters["syn_points"] += 1
         return est

@@ -30,6 +30,8 @@ def mpc_params(scn: Scenario) -> MpcParams:
         a_w_max_radps2=c.a_w_max_radps2,
         solver=c.solver,
         max_iter=c.max_iter,
+        reference=c.reference,
+        q_velocity=c.q_velocity,
     )
 
 
@@ -41,6 +43,7 @@ def delay_params(scn: Scenario) -> DelayParams:
         period_s=scn.period_s,
         max_ahead_steps=max(c.horizon + c.extrapolation_steps, scn.dmax_steps),
         max_drift_ppm=scn.sync.max_drift_ppm,
+        stop_steps=c.stop_s / scn.period_s if c.stop == "glide" else None,
     )
 
 
@@ -58,6 +61,7 @@ def agent_spec(scn: Scenario, rid: str) -> AgentSpec:
         mpc=mpc_params(scn),
         io=IoLinearizationParams(k1=scn.controller.k1, k2=scn.controller.k2),
         delay=delay_params(scn),
+        slot_blend_mps=scn.controller.slot_blend_mps,
         mpc_compiled=mpc_solver(mpc_params(scn), scn.controller.codegen)
         if r.controller == "mpc"
         else None,

@@ -65,6 +65,14 @@ class ControllerCfg(_Strict):
     a_w_max_radps2: Positive = 5.0
     solver: Literal["sqp", "ipopt"] = "sqp"
     max_iter: Annotated[int, Field(ge=1, le=1000)] = 25
+    # docs/control.md: what the error is measured against, and the slot reference's terms.
+    reference: Literal["paper", "slot"] = "paper"
+    slot_blend_mps: Positive = 0.1  # below this forward speed the slot takes the leader's heading
+    q_velocity: tuple[NonNeg, NonNeg] = (0.5, 0.0)  # slot: weights on v - v_s, ω - ω_s
+    # Past the extrapolation: "brake" (the paper's safe state) or "glide" (the leader is
+    # assumed to stop on its last arc over stop_s; the follower stops in formation).
+    stop: Literal["brake", "glide"] = "brake"
+    stop_s: Positive = 2.0
     codegen: bool = True  # sqp: compile the solver once into the shared cache
     k1: Finite = 1.0  # eq. 31 gains (io_linearization)
     k2: Finite = 1.0
