@@ -4,6 +4,7 @@
   computed from its leader's true pose at the same true time;
 * settle time: first time after which that error stays below the threshold to the end;
 * steady-state error: RMS over the last ``steady_window_s``;
+* largest error after first settling: from the first sample below the threshold on;
 * smoothness: largest ``|Δv|/δ`` and ``|Δω|/δ`` between consecutive commands (the first
   one measured from rest);
 * sync: first instant with ``|phase error| < δ`` -- the leader state used was predicted
@@ -31,6 +32,12 @@ def settle_time_s(t: np.ndarray, err: np.ndarray, threshold_m: float) -> float |
         return float(t[0])
     last = above[-1]
     return None if last == err.size - 1 else float(t[last + 1])
+
+
+def max_error_after_settle_m(err: np.ndarray, threshold_m: float) -> float | None:
+    """Largest error from the first sample below ``threshold_m`` on; None if never below."""
+    below = np.nonzero(err < threshold_m)[0]
+    return None if below.size == 0 else float(np.max(err[below[0] :]))
 
 
 def steady_rms_m(t: np.ndarray, err: np.ndarray, window_s: float) -> float | None:
@@ -62,14 +69,16 @@ def robot_metrics(
         "settle_time_s": None,
         "steady_rms_m": None,
         "final_error_m": None,
+        "max_error_after_settle_m": None,
         "max_abs_dv_dt": float(np.max(np.abs(np.diff(v)))) / period if v.size > 1 else 0.0,
         "max_abs_dw_dt": float(np.max(np.abs(np.diff(w)))) / period if w.size > 1 else 0.0,
         "max_abs_v": float(np.max(np.abs(v))),
         "max_abs_w": float(np.max(np.abs(w))),
         "sync_time_s": None,
         "syn_points": int(counters.get("syn_points", 0)),
-        # Instants whose slot lacked its message: bridged (miss) or not (stale).
-        "buffer_misses": int(counters.get("miss", 0)) + int(counters.get("stale", 0)),
+        # Instants whose slot lacked its message: bridged (miss), not (stale), or past the
+        # extrapolation budget (stopping).
+        "buffer_misses": sum(int(counters.get(k, 0)) for k in ("miss", "stale", "stopping")),
         "solve_ms_p50": _percentile(solve, 50),
         "solve_ms_p99": _percentile(solve, 99),
         "deadline_misses": int(deadline_misses),
@@ -84,6 +93,7 @@ def robot_metrics(
             out["settle_time_s"] = settle_time_s(t, err, spec.settle_threshold_m)
             out["steady_rms_m"] = steady_rms_m(t, err, spec.steady_window_s)
             out["final_error_m"] = float(err[-1])
+            out["max_error_after_settle_m"] = max_error_after_settle_m(err, spec.settle_threshold_m)
         if r.delay_mode in SYNC_MODES:
             aligned = [
                 k for k in ticks if k.phase_error_s is not None and abs(k.phase_error_s) < period

@@ -14,6 +14,7 @@ ROBOT_KEYS = {
     "settle_time_s",
     "steady_rms_m",
     "final_error_m",
+    "max_error_after_settle_m",
     "max_abs_dv_dt",
     "max_abs_dw_dt",
     "max_abs_v",

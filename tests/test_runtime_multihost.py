@@ -32,7 +32,7 @@ class Case:
 
 
 CASES = [
-    Case("default", 32.0, secure=False),  # this seed settles at 21.9 s in the sim shell
+    Case("default", 38.0, secure=False),  # this seed settles at 27.0 s in the sim shell
     Case("paper_4_1_line", 14.0, secure=True),  # 8.5 s; three robots keep the variant short
 ]
 

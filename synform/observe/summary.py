@@ -21,6 +21,7 @@ COLUMNS: tuple[tuple[str, Callable[[Mapping], str], bool], ...] = (
     ("settle s", lambda m: _f(m["settle_time_s"], "{:.1f}"), False),
     ("steady m", lambda m: _f(m["steady_rms_m"], "{:.3f}"), False),
     ("final m", lambda m: _f(m["final_error_m"], "{:.3f}"), False),
+    ("settled max m", lambda m: _f(m.get("max_error_after_settle_m"), "{:.3f}"), False),
     ("max|dv/dt|", lambda m: _f(m["max_abs_dv_dt"]), False),
     ("max|dω/dt|", lambda m: _f(m["max_abs_dw_dt"]), False),
     ("sync s", lambda m: _f(m["sync_time_s"], "{:.1f}"), False),

@@ -122,7 +122,7 @@ def decode_pose(payload: bytes) -> PoseMsg:
 ACTIONS = ("control", "brake", "hold", "no_pose")
 
 
-STATUSES = ("", "fresh", "predicted", "waiting", "stale", "hold")
+STATUSES = ("", "fresh", "predicted", "waiting", "stale", "hold", "stopping")
 
 
 def encode_telemetry(t: Telemetry) -> bytes:

@@ -51,6 +51,8 @@ def _scenario_table(run: RunData) -> str:
         ("period δ", f"{scn.period_s:g} s"),
         ("delay bound [D, D̄]", f"[{net.dmin_s:g}, {net.dmax_s:g}] s"),
         ("horizon N", f"{scn.controller.horizon} (+{scn.controller.extrapolation_steps} extrap.)"),
+        ("reference", f"{scn.controller.reference}; past the extrapolation: "
+                      f"{scn.controller.stop}"),
         ("links", ", ".join(f"{a}→{b}" for a, b in scn.links) or "-"),
         ("events", f"{len(run.events)} (syn points: "
                    f"{sum(1 for e in run.events if e.get('event') == 'syn_point')})"),

@@ -30,6 +30,7 @@ SYNC_STATE_HEX = {
     "waiting": "#9a9a9a",
     "stale": "#d62728",
     "hold": "#9467bd",
+    "stopping": "#ff7f0e",
 }
 
 
