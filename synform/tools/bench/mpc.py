@@ -2,7 +2,8 @@
 
 Both controllers drive follower f1 of ``paper_4_1_circle`` (leader on its reference,
 no delay) from the same start; each tick's solve time and the whole agent tick are timed,
-and the two closed-loop trajectories are compared pose by pose.
+and the two closed-loop trajectories are compared pose by pose. The shipped solver is timed
+on the same loop with the slot reference too (``slot``), whose NLP has the same size.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from synform.sim_world.world import World
 from synform.tools.bench.stats import summary_ms
 
 
-def _closed_loop(solver: str, codegen: bool, steps: int) -> dict:
-    scn = load_scenario(resolve_scenario("paper_4_1_circle"))
+def _closed_loop(solver: str, codegen: bool, steps: int, reference: str) -> dict:
+    scn = load_scenario(
+        resolve_scenario("paper_4_1_circle"), [f'controller.reference="{reference}"']
+    )
     specs = {rid: assembly.agent_spec(scn, rid) for rid in ("leader", "f1")}
     specs = {
         rid: dataclasses.replace(
@@ -60,10 +63,15 @@ def _closed_loop(solver: str, codegen: bool, steps: int) -> dict:
 
 def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict:
     out = {}
-    for name, solver, codegen in (("shipped", "sqp", True), ("ipopt", "ipopt", False)):
+    runs = (
+        ("shipped", "sqp", True, "paper"),
+        ("ipopt", "ipopt", False, "paper"),
+        ("slot", "sqp", True, "slot"),
+    )
+    for name, solver, codegen, reference in runs:
         if progress:
             progress(name)
-        out[name] = _closed_loop(solver, codegen, steps)
+        out[name] = _closed_loop(solver, codegen, steps, reference)
     diff = np.hypot(*(out["shipped"]["poses"][:, :2] - out["ipopt"]["poses"][:, :2]).T)
     result = {
         "steps": steps,
@@ -71,7 +79,7 @@ def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict
         "max_trajectory_diff_m": float(diff.max()),
         "trajectory_tolerance_m": 1e-3,
     }
-    for name in ("shipped", "ipopt"):
+    for name in ("shipped", "ipopt", "slot"):
         r = out[name]
         result[name] = {
             "backend": r["backend"],
