@@ -6,7 +6,7 @@ world. Everything else is the sim shell's: the scenario schema, skewed clocks an
 tick phases, seeded link models, event order (deliveries before ticks at equal
 nanoseconds) and the ground-truth phase error ``t − T_leader(seq + ahead)``; for a plain
 two-robot scenario a trial reproduces ``simulate``'s ``phase_error_s`` tick by tick
-(``tests/test_study_sync.py``). Messages carry a constant trajectory of the right length.
+(``tests/test_sim_study_sync.py``). Messages carry a constant trajectory of the right length.
 
 Variants (each trial draws its clocks from ``seed``; every mode sees the same draws):
 

@@ -25,7 +25,7 @@ password.
 The YAML is written here rather than by a YAML library: the document is small (maps and
 flow lists of strings), every string is double-quoted with JSON escapes (valid YAML, so
 ``no``/``1e3``-style values can never be reinterpreted), and comments can name each
-robot's clock skew. ``tests/test_deploy_compose.py`` parses the output with PyYAML.
+robot's clock skew. ``tests/test_tools_deploy_compose.py`` parses the output with PyYAML.
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun as rr
+from rrd import read_rrd
 from runtime_procs import Procs, synform
-from test_rerun_log import read_rrd
 
 from synform.observe.run_folder import read_world
 from synform.runtime.transport import free_endpoint

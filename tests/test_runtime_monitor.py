@@ -9,8 +9,8 @@ import urllib.request
 from pathlib import Path
 
 import msgpack
+from rrd import read_rrd
 from runtime_procs import Lines, synform
-from test_rerun_log import read_rrd
 
 from synform import wire
 from synform.messages import PoseMsg, Telemetry

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pytest
 import rerun as rr
 from click.testing import CliRunner
+from rrd import read_rrd
 
 from synform.cli.main import cli
 from synform.observe.recording import FormationLogger, local_timeline, record_run
@@ -18,31 +17,6 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import SimResult, simulate
 from synform.sim_world.formation import desired_pose
 from synform.sim_world.records import TickRecord
-
-
-def read_rrd(path: Path) -> dict[str, dict[str, list]]:
-    """entity path -> {column name -> values} over all temporal chunks, sorted by true time."""
-    cols: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    for chunk in rr.chunk.RrdReader(path).stream().collect().stream():
-        if chunk.is_static:
-            continue
-        batch = chunk.to_record_batch()
-        ent = cols[chunk.entity_path]
-        for name in batch.schema.names:
-            col = batch.column(name)
-            if pa.types.is_duration(col.type):
-                ent[name].extend(v / 1e9 for v in col.cast(pa.int64()).to_pylist())
-            elif pa.types.is_timestamp(col.type) or name.startswith("rerun."):
-                continue
-            else:
-                ent[name].extend(col.to_pylist())
-    for ent in cols.values():
-        n = len(ent["true_time"])
-        order = sorted(range(n), key=lambda i: ent["true_time"][i])
-        for name in ent:
-            if len(ent[name]) == n:
-                ent[name] = [ent[name][i] for i in order]
-    return cols
 
 
 @pytest.fixture(scope="module")
