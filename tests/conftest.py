@@ -1,4 +1,4 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the ``realtime`` marker on every test that starts processes."""
 
 from __future__ import annotations
 
@@ -29,3 +29,12 @@ def procs():
 def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Certificates for TLS tests (openssl is a test requirement, never a skip)."""
     return make_pki(tmp_path_factory.mktemp("pki"))
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """A test that starts processes (through ``procs``) runs in real time: mark it, so
+    ``pytest -m "not realtime"`` is the deterministic suite. Modules that open Zenoh
+    sessions or start processes without the fixture say ``pytestmark`` themselves."""
+    for item in items:
+        if "procs" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.realtime)

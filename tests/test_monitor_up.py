@@ -24,6 +24,8 @@ from test_rerun_log import read_rrd
 from synform.observe.run_folder import read_world
 from synform.runtime.transport import free_endpoint
 
+pytestmark = pytest.mark.realtime
+
 DELAY_S, FAULT_DELAY_S, FAULT_AT_S, FAULT_FOR_S = 0.3, 0.4, 2.0, 1.5
 SETS = [
     "network.dmax_s=0.5",

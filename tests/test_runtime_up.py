@@ -1,5 +1,15 @@
-"""`synform up` end to end: paper §4.3 as seven real processes over a real router, compared
-with `synform sim` on the same scenario and seed.
+"""`synform up` end to end: paper §4.3 (every follower on the offset envelope,
+configs/paper_4_3_envelope.toml) as seven real processes over a real router, compared with
+`synform sim` on the same scenario and seed.
+
+Why the envelope: under Alg. 3 a follower controls only after its first syn point, a
+random instant (1/K² per instant, K = 11 here): a run long enough for every follower to
+have one with probability ≥ 1 − 1e-4 is 127 s (tests/syn_bounds.py), and a few-ms timing
+slip in the real-time shell makes the syn points a different draw from the sim's. The
+envelope controls from the first messages (the bounds' safe end) and needs no lucky
+instant, so its settle time is set by geometry: 13.2-13.6 s in the sim over seeds 1-24
+(`synform sim paper_4_3_envelope --set seed=S --set duration_s=30`). Alg. 3 through `up`,
+with its derived bounds, is tests/test_reliability_up.py.
 
 Tolerances, and why. With whole-period delays drawn from the same seeded link models,
 both shells see the same delay sequence; they differ only in real-time effects: a pose is
@@ -7,7 +17,7 @@ both shells see the same delay sequence; they differ only in real-time effects: 
 lands within a few ms of its intended time, which can move a message across a sampling
 instant and so shift a syn point (and a settle time) by whole periods. So we compare what
 those effects cannot change by more than millimetres:
-* every follower settles within the run, and reaches syn points, in both shells;
+* every follower settles within the run, and synchronizes, in both shells;
 * the steady-state RMS formation error per follower agrees within 0.02 m (it is set by
   the controller's optimum for the rotating formation, 0.10-0.15 m; timing shifts of a
   few ms at 1.5 m/s move a robot by < 5 mm);
@@ -29,22 +39,23 @@ from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import simulate
 
-DURATION_S = 60.0  # the paper's formation at 30.3 s; this seed's sim at 31.0 s. Under heavy
-# load a few-ms timing slip can move a syn point, making the run another random draw: over
-# seeds 1-30, 29 settle within 60 s in the sim (3 of them only after 45 s).
+pytestmark = pytest.mark.realtime
+
+SCENARIO = "paper_4_3_envelope"
+DURATION_S = 30.0  # settled by 13.6 s, then the 10 s steady-state window
 
 
 def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path) -> None:
     out = tmp_path / "run"
     up = procs.start(
-        synform("up", "paper_4_3", "--duration", str(DURATION_S), "--listen", free_endpoint(),
+        synform("up", SCENARIO, "--duration", str(DURATION_S), "--listen", free_endpoint(),
                 "--json", str(tmp_path / "m.json"), "--out", str(out), "--quiet")
     )  # fmt: skip
     stdout, stderr = up.communicate(timeout=180)
     assert up.returncode == 0, stderr
     assert procs.leftovers() == []
     got = json.loads((tmp_path / "m.json").read_text())
-    scn = load_scenario(resolve_scenario("paper_4_3"), [f"duration_s={DURATION_S}"])
+    scn = load_scenario(resolve_scenario(SCENARIO), [f"duration_s={DURATION_S}"])
     res = simulate(scn)
     ref = res.metrics
     write_run(tmp_path / "sim", scn, ref, res.ticks, res.samples, res.events)
@@ -61,8 +72,7 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path)
         assert m["ticks"] > 0.9 * DURATION_S / scn.period_s
         if m["leader"] is None:
             continue
-        assert m["syn_points"] > 0 and r["syn_points"] > 0
-        assert m["sync_time_s"] is not None
+        assert m["sync_time_s"] is not None and r["sync_time_s"] is not None
         assert m["steady_rms_m"] == pytest.approx(r["steady_rms_m"], abs=0.02), rid
         assert m["steady_rms_m"] < scn.settle_threshold_m
     w_up, w_sim = read_world(out), read_world(tmp_path / "sim")

@@ -19,7 +19,7 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.security.acl import ROUTER
 from synform.security.credentials import SecurityError, load_overlay, process_file, write_secrets
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
 
 SCENARIO = "paper_4_1_line"
 

@@ -25,7 +25,7 @@ from synform.security.credentials import (
 from synform.security.diagnostics import diagnose_connect
 from synform.security.forgery_probe import probe_forgery
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
 
 
 @contextlib.contextmanager

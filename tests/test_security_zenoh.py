@@ -23,7 +23,7 @@ from synform.security.credentials import SecurityError, secure_overlays
 from synform.security.diagnostics import diagnose_connect
 from synform.security.forgery_probe import forged_keys_for, probe_forgery
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
 
 
 @dataclass
