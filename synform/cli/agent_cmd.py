@@ -17,9 +17,9 @@ from synform.cli.runtime_common import (
     secrets_option,
     setup_logging,
 )
-from synform.runtime.agent_process import AgentProcess
+from synform.runtime.agent_process import AgentProcess, close_session
 from synform.runtime.connect import join_fleet, process_overlay
-from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
+from synform.runtime.realtime import die_with_parent, exit_now, stop_on_signals, tune_process
 from synform.security.acl import agent_process
 
 
@@ -76,3 +76,5 @@ def agent(
             base.events,
         )
         AgentProcess(bus, scn, rid, clock).run(stop)
+        close_session(bus, rid)
+    exit_now(0)

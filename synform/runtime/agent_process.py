@@ -52,10 +52,23 @@ POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 USAGE_EVERY_REPORTS = 10
 BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
 CLOCK_FAULTS_MAX = 16  # pending live clock faults (a flood cannot grow memory)
+CLOSE_BOUND_S = 0.5  # a session close that takes longer is left to the process's exit
 
 
 def _finite_or_none(v: float | None) -> float | None:
     return v if v is not None and math.isfinite(v) else None
+
+
+def close_session(bus: Bus, rid: str) -> None:
+    """Close ``bus`` within :data:`CLOSE_BOUND_S` (its token goes with it, so the world's
+    watchdog takes over the robot); logs how long it took."""
+    t0 = time.monotonic()
+    closed = bus.close_within(CLOSE_BOUND_S)
+    took_s = time.monotonic() - t0
+    if closed:
+        log.info("%s: stopped (session closed in %.3f s)", rid, took_s)
+    else:
+        log.warning("%s: stopped (session close abandoned after %.3f s)", rid, took_s)
 
 
 def new_epoch() -> int:
@@ -220,6 +233,17 @@ class AgentProcess:
             while self._instant_s(mono0, step + 1) <= done_s:  # a whole period behind
                 step += 1
                 self.skipped_ticks += 1
+        self._last_command(step)
+
+    def _last_command(self, step: int) -> None:
+        """Stopped while the world still answers: the first period of the safe stop as the
+        last command; once this agent's token is gone, the robot's watchdog in the world
+        brakes it the rest of the way."""
+        if self._blind > 0:
+            return  # the world did not answer the last instant: the run is over
+        self.core.tick_without_pose(step, self.clock.local(self._true_s()), (), brake=True)
+        v, w = self.core.velocity
+        self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
 
     def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
         local_s = self.clock.local(woke_s)

@@ -29,6 +29,7 @@ from rich.live import Live
 
 from synform import assembly, wire
 from synform.observe.live_status import LiveStatus, runtime_table
+from synform.observe.run_folder import write_json
 from synform.observe.summary import summary_table
 from synform.observe.viewer import has_display, web_url
 from synform.runtime.chaos_injector import ChaosRunner
@@ -140,18 +141,27 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
             sup, scn, endpoint, stop, run.start_timeout_s, run.quiet, overlay, console, err_console,
             viewer_url, run.plan,
         )  # fmt: skip
+        if code == 0 and (dead := sup.unexpected_exit()) is not None:
+            code = _error(err_console, _died(dead))  # lost before it was asked to stop
     finally:
         sup.stop_all()
         if fresh:
             shutil.rmtree(tmp / "secrets", ignore_errors=True)
     # Every child stopped by us must have stopped cleanly (SIGTERM before its handler was
-    # installed counts as clean); the first failure was reported already.
+    # installed counts as clean); the first failure was reported already. Once the world
+    # has finished and written its metrics, an unclean stop is a warning: the run's data
+    # is complete.
     first = sup.first_failure
     for c in sup.children.values():
         if c is not first and c.returncode not in (0, -signal.SIGTERM) and not c.chaos_killed:
-            err_console.print(f"[yellow]synform up:[/] {_died(c)}", highlight=False)
-            code = code or EXIT_RUNTIME
+            if code == 0:
+                err_console.print(f"[yellow]synform up: warning:[/] {_unclean(c)}", highlight=False)
+            else:
+                err_console.print(f"[yellow]synform up:[/] {_died(c)}", highlight=False)
     if code == 0:
+        teardown = sup.teardown(lambda name: "agent" if name in scn.robots else name)
+        for path in (metrics_path, *([out_dir / "metrics.json"] if out_dir else [])):
+            write_json(path, {**json.loads(path.read_text()), "teardown": teardown})
         metrics = json.loads(metrics_path.read_text())
         console.print(summary_table(metrics))
         console.print(runtime_table(metrics))
@@ -162,6 +172,14 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
     if code == 0 or out_dir is not None:
         shutil.rmtree(tmp, ignore_errors=True)
     return code
+
+
+def _unclean(child: Child) -> str:
+    how = "needed SIGKILL" if child.sigkilled else child.describe_exit()
+    return (
+        f"{child.name} (pid {child.pid}) {how} {child.stop_s:.2f} s after SIGTERM, after the "
+        f"run had finished (its metrics are complete; log: {child.log_path})"
+    )
 
 
 def _error(err_console: Console, message: str) -> int:
@@ -265,6 +283,7 @@ def _watch(
                 return EXIT_SIGNAL[stop.signum]
             world = sup.children["world"]
             if world.returncode == 0:
+                world.stopping = True  # the run's end: an expected exit
                 return 0
             if (dead := failed()) is not None:
                 return _error(err_console, f"{_died(dead)}\nstopping every other process")

@@ -7,13 +7,17 @@ slack at 1 ns, sleeping to within ``SPIN_S`` of the target and finishing with ``
 
 Lifecycle: SIGINT/SIGTERM set a stop event (loops finish their step and clean up); a
 child of ``synform up`` asks the kernel for SIGTERM when its parent dies, so even a
-killed ``up`` leaves no orphans.
+killed ``up`` leaves no orphans. A process whose work is done leaves through
+:func:`exit_now`: the interpreter's own teardown (a full garbage collection of every
+module's objects) is CPU work that a hundred processes stopping together on a few cores
+would queue for, seconds each, for nothing.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import logging
 import os
 import resource
 import signal
@@ -21,6 +25,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from typing import NoReturn
 
 SPIN_S = 200e-6  # the last stretch before a deadline is spent yielding, not sleeping
 
@@ -116,3 +121,13 @@ def usage() -> tuple[float, float]:
     """(CPU seconds used so far, peak RSS in MB) of this process."""
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime, r.ru_maxrss / 1024.0
+
+
+def exit_now(code: int = 0) -> NoReturn:
+    """End this process at once with ``code``: logs and standard streams flushed, no
+    interpreter teardown (call once every resource that needs closing is closed)."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed or broken stream: nothing to flush
+            stream.flush()
+    os._exit(code)

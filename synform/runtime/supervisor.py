@@ -18,12 +18,17 @@ from __future__ import annotations
 import contextlib
 import os
 import queue
+import select
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from synform.runtime.realtime import PARENT_ENV
 
@@ -40,6 +45,8 @@ class Child:
     args: list[str]
     stopping: bool = False  # we asked it to stop: its exit is expected
     chaos_killed: bool = False  # SIGKILLed on purpose by a chaos fault
+    stop_s: float | None = None  # from our SIGTERM to its exit
+    sigkilled: bool = False  # still running when its grace ended
 
     @property
     def pid(self) -> int:
@@ -120,21 +127,35 @@ class Supervisor:
         return self.first_failure
 
     def stop(self, names: list[str], grace_s: float = STOP_GRACE_S) -> None:
-        """SIGTERM ``names`` (in that order), wait, SIGKILL what is left; reap all."""
+        """SIGTERM ``names`` together, wait, SIGKILL what is left; reap all and record each
+        one's stop time (SIGTERM to exit, seen through a pidfd the moment it exits)."""
         group = [self.children[n] for n in names if n in self.children]
+        waiting: dict[int, Child] = {}
+        sent = time.monotonic()
         for c in group:
             c.stopping = True
             if c.returncode is None:
+                waiting[os.pidfd_open(c.pid)] = c
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(c.pid, signal.SIGTERM)
-        deadline = time.monotonic() + grace_s
-        for c in group:
-            try:
-                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(c.pid, signal.SIGKILL)
+        poller = select.poll()
+        for fd in waiting:
+            poller.register(fd, select.POLLIN)
+        deadline = sent + grace_s
+        while waiting and (left_s := deadline - time.monotonic()) > 0:
+            for fd, _ in poller.poll(1e3 * left_s):
+                c = waiting.pop(fd)
+                c.stop_s = time.monotonic() - sent
+                poller.unregister(fd)
+                os.close(fd)
                 c.popen.wait()
+        for fd, c in waiting.items():
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(c.pid, signal.SIGKILL)
+            c.popen.wait()
+            c.stop_s = time.monotonic() - sent
+            c.sigkilled = True
+            os.close(fd)
 
     def stop_all(self) -> None:
         """Agents first, then the world, the emulator (the router) last."""
@@ -142,3 +163,22 @@ class Supervisor:
         self.stop(order)
         self.stop(["world"])
         self.stop(["emulator"])
+
+    def teardown(self, role: Callable[[str], str]) -> dict[str, Any]:
+        """Every stopped child's stop time and exit, and each ``role(name)``'s distribution."""
+        procs = {
+            n: {"stop_s": c.stop_s, "sigkilled": c.sigkilled, "returncode": c.returncode}
+            for n, c in self.children.items()
+            if c.stop_s is not None
+        }
+        roles: dict[str, dict[str, Any]] = {}
+        for n, p in procs.items():
+            r = roles.setdefault(role(n), {"stop_s": [], "sigkilled": []})
+            r["stop_s"].append(p["stop_s"])
+            if p["sigkilled"]:
+                r["sigkilled"].append(n)
+        for r in roles.values():
+            t = np.asarray(r.pop("stop_s"))
+            p50, p99 = np.percentile(t, [50, 99])
+            r.update(n=int(t.size), p50_s=float(p50), p99_s=float(p99), max_s=float(t.max()))
+        return {"roles": roles, "processes": procs}

@@ -16,6 +16,7 @@ import contextlib
 import json
 import re
 import socket
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -172,6 +173,7 @@ class Bus:
     def __init__(self, session: Any) -> None:
         self._s = session
         self._declared: list[Any] = []
+        self._closing = False
 
     # -- opening ----------------------------------------------------------------------------
 
@@ -225,12 +227,24 @@ class Bus:
             time.sleep(0.05)
 
     def close(self) -> None:
+        """Undeclare everything, then close the session (once: later calls return)."""
+        if self._closing:
+            return
+        self._closing = True
         for d in reversed(self._declared):
             # Already gone with a broken session: nothing left to clean up.
             with contextlib.suppress(zenoh.ZError):
                 d.undeclare()
         self._declared.clear()
         self._s.close()
+
+    def close_within(self, timeout_s: float) -> bool:
+        """:meth:`close`, waiting for it at most ``timeout_s``; whether it finished. A close
+        that has not (a router that stopped answering) is abandoned to the process's exit."""
+        closer = threading.Thread(target=self.close, name="bus-close", daemon=True)
+        closer.start()
+        closer.join(timeout_s)
+        return not closer.is_alive()
 
     def __enter__(self) -> Bus:
         return self

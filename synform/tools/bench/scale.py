@@ -183,6 +183,8 @@ def _summary(metrics: dict, n_agents: int) -> dict:
         "formation_error_steady_rms_m_max": max(steady) if steady else None,
         "formation_error_final_m_max": max(final) if final else None,
         "settle_threshold_m": metrics["settle_threshold_m"],
+        # SIGTERM to exit per role, after the run (``synform up``'s teardown).
+        "stop_s": metrics["teardown"]["roles"],
     }
 
 
