@@ -10,9 +10,9 @@ from synform import assembly
 from synform.agents.clock import SkewedClock
 from synform.cli.common import config_errors, fail
 from synform.cli.runtime_common import client_options, runtime_errors, setup_logging
-from synform.runtime.agent_process import AgentProcess
+from synform.runtime.agent_process import AgentProcess, close_session
 from synform.runtime.connect import join_fleet, process_overlay
-from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
+from synform.runtime.realtime import die_with_parent, exit_now, stop_on_signals, tune_process
 from synform.security.acl import agent_process
 
 
@@ -66,3 +66,5 @@ def agent(
             base.events,
         )
         AgentProcess(bus, scn, rid, clock).run(stop)
+        close_session(bus, rid)
+    exit_now(0)
