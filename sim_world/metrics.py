@@ -17,6 +17,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from synform.sim_world.footprints import footprint_report
 from synform.sim_world.records import TickRecord, WorldSamples
 from synform.sim_world.run_spec import RunSpec
 
@@ -123,6 +124,16 @@ def run_metrics(
         )
         for rid in spec.robots
     }
+    fp = footprint_report(
+        samples.t_s,
+        {rid: np.asarray(poses).reshape(-1, 3)[:, :2] for rid, poses in samples.poses.items()},
+        {rid: r.radius_m for rid, r in spec.robots.items()},
+        spec.obstacles,
+    )
+    for rid, m in robots.items():
+        m["radius_m"] = spec.robots[rid].radius_m
+        m["min_separation_m"] = fp.min_separation_m.get(rid)
+        m["min_obstacle_clearance_m"] = fp.min_obstacle_clearance_m.get(rid)
     followers = [m for m in robots.values() if m["leader"] is not None]
     settles = [m["settle_time_s"] for m in followers]
     return {
@@ -136,5 +147,7 @@ def run_metrics(
         "formation_settle_time_s": (
             max(settles) if settles and all(s is not None for s in settles) else None
         ),
+        "collisions": len(fp.collision_events),
+        "collision_events": fp.collision_events,
         "robots": robots,
     }

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from synform.sim_world.footprints import Obstacle
+
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -16,6 +18,8 @@ class RobotSpec:
     phi_rad: float = 0.0  # φ_d
     controller: str = "mpc"
     delay_mode: str = "none"
+    radius_m: float = 0.2  # the robot's footprint, a disc
+    sensing_range_m: float = 4.0  # its range sensor sees objects whose surface is nearer
 
 
 @dataclass(frozen=True)
@@ -32,6 +36,7 @@ class RunSpec:
     a_v_max_mps2: float = 5.0
     a_w_max_radps2: float = 5.0
     fault_windows: tuple[Mapping[str, object], ...] = ()  # the scenario's link fault windows
+    obstacles: tuple[Obstacle, ...] = ()  # static discs of the world
     _order: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -15,8 +15,9 @@ PERIOD_S = 0.1
 def scenario(network: dict[str, Any], followers: tuple[str, ...] = ("f1", "f2")) -> Scenario:
     """A leader and its followers (all on leader->fX links) with ``network`` as given."""
     robots: dict[str, Any] = {"leader": {"reference": {"v_mps": 1.0, "w_radps": 0.0}}}
-    for f in followers:
+    for i, f in enumerate(followers):
         robots[f] = {"leader": "leader", "rho_m": 1.0, "phi_deg": 30.0, "delay_mode": "naive"}
+        robots[f]["pose"] = {"x_m": -1.0, "y_m": 0.5 * i}  # footprints apart
     return scenario_from_dict({"period_s": PERIOD_S, "network": network, "robots": robots})
 
 

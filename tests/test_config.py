@@ -17,6 +17,7 @@ delay = { dist = "uniform", min_s = 0.0, max_s = 0.5 }
 [robots.leader]
 reference = { v_mps = 1.0, w_radps = 0.0 }
 [robots.f1]
+pose = { x_m = -1.0 }
 leader = "leader"
 rho_m = 1.0
 phi_deg = 30.0

@@ -172,6 +172,7 @@ exceed_bound = true
 [robots.leader]
 reference = { v_mps = 1.0, w_radps = 0.0 }
 [robots.f1]
+pose = { x_m = -1.0 }
 leader = "leader"
 rho_m = 1.0
 phi_deg = 30.0
@@ -204,7 +205,7 @@ def test_bad_delay_table(tmp_path, text, problem):
                 "network": {"dmax_s": 1.0, "delay": {"dist": "empirical", "file": "d.csv"}},
                 "robots": {
                     "leader": {"reference": {"v_mps": 1.0, "w_radps": 0.0}},
-                    "f1": {"leader": "leader", "rho_m": 1.0, "phi_deg": 30.0},
+                    "f1": {"leader": "leader", "rho_m": 1.0, "phi_deg": 30.0, "pose": {"x_m": -1}},
                 },
             },
             base_dir=tmp_path,

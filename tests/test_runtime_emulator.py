@@ -27,10 +27,12 @@ delay = { dist = "constant", delay_s = 0.05 }
 [robots.leader]
 reference = { v_mps = 1.0, w_radps = 0.0 }
 [robots.f1]
+pose = { x_m = -1.0 }
 leader = "leader"
 rho_m = 1.0
 phi_deg = 0.0
 [robots.f2]
+pose = { x_m = -2.0 }
 leader = "f1"
 rho_m = 1.0
 phi_deg = 0.0

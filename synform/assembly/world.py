@@ -5,6 +5,7 @@ from __future__ import annotations
 from synform.assembly.robots import initial_pose
 from synform.scenario.fault_commands import fault_window_events
 from synform.scenario.schema import Scenario
+from synform.sim_world.footprints import Obstacle
 from synform.sim_world.run_spec import RobotSpec, RunSpec
 
 
@@ -21,6 +22,8 @@ def run_spec(scn: Scenario, duration_s: float | None = None) -> RunSpec:
             phi_rad=r.phi_rad,
             controller=r.controller,
             delay_mode=r.delay_mode,
+            radius_m=r.radius_m,
+            sensing_range_m=r.sensing_range_m,
         )
     return RunSpec(
         name=scn.name,
@@ -32,4 +35,5 @@ def run_spec(scn: Scenario, duration_s: float | None = None) -> RunSpec:
         a_v_max_mps2=scn.controller.a_v_max_mps2,
         a_w_max_radps2=scn.controller.a_w_max_radps2,
         fault_windows=tuple(fault_window_events(scn.network, duration_s)),
+        obstacles=tuple(Obstacle(o.x_m, o.y_m, o.radius_m) for o in scn.obstacles),
     )

@@ -32,6 +32,14 @@ class PoseCfg(_Strict):
     theta_deg: Finite = 0.0
 
 
+class ObstacleCfg(_Strict):
+    """A static disc obstacle."""
+
+    x_m: Finite
+    y_m: Finite
+    radius_m: Positive
+
+
 class ReferenceCfg(_Strict):
     v_mps: Finite  # v_r of Alg. 1
     w_radps: Finite  # ω_r of Alg. 1
@@ -46,6 +54,8 @@ class RobotCfg(_Strict):
     controller: Literal["mpc", "io_linearization"] = "mpc"
     delay_mode: Literal["none", "naive", "buffer", "syn_point", "envelope"] = "syn_point"
     clock: ClockCfg = ClockCfg()
+    radius_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.2  # footprint disc
+    sensing_range_m: Annotated[float, Field(ge=0.0, le=1000.0)] = 4.0  # surface to surface
 
     @property
     def phi_rad(self) -> float:

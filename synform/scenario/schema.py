@@ -15,7 +15,7 @@ from pydantic import (
 from synform.messages import ID_PATTERN, ROBOT_ID
 from synform.scenario.fields import Positive, _Strict
 from synform.scenario.network import DelayCfg, LinkSetup, NetworkCfg, bound_problem, pattern_matches
-from synform.scenario.robots import ControllerCfg, RobotCfg, SyncCfg
+from synform.scenario.robots import ControllerCfg, ObstacleCfg, RobotCfg, SyncCfg
 
 
 class Scenario(_Strict):
@@ -30,6 +30,7 @@ class Scenario(_Strict):
     controller: ControllerCfg = ControllerCfg()
     network: NetworkCfg = NetworkCfg()
     sync: SyncCfg = SyncCfg()
+    obstacles: tuple[ObstacleCfg, ...] = ()
     robots: dict[str, RobotCfg]
 
     # -- derived --------------------------------------------------------------------------
@@ -146,4 +147,21 @@ class Scenario(_Strict):
                 f"network.dmax_s ({self.dmax_steps} periods) for {buffered[0]}; raise the "
                 f"horizon or controller.extrapolation_steps"
             )
+        self._check_footprints()
         return self
+
+    def _check_footprints(self) -> None:
+        """No robot starts overlapping another robot or an obstacle."""
+        ids = list(self.robots)
+        for i, a in enumerate(ids):
+            ra = self.robots[a]
+            at = (ra.pose.x_m, ra.pose.y_m)
+            for b in ids[i + 1 :]:
+                rb = self.robots[b]
+                if math.dist(at, (rb.pose.x_m, rb.pose.y_m)) < ra.radius_m + rb.radius_m:
+                    raise ValueError(
+                        f"robots.{b}.pose: its footprint overlaps robots.{a}'s at the start"
+                    )
+            for j, ob in enumerate(self.obstacles):
+                if math.dist(at, (ob.x_m, ob.y_m)) < ra.radius_m + ob.radius_m:
+                    raise ValueError(f"robots.{a}.pose: the robot starts inside obstacles.{j}")

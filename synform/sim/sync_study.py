@@ -59,7 +59,7 @@ def base_scenario(overrides: Sequence[str] = ()) -> dict:
         "network": {"dmin_s": 0.0, "dmax_s": 1.0},
         "robots": {
             "leader": {"reference": {"v_mps": 1.0, "w_radps": 0.0}},
-            "follower": {"leader": "leader", "rho_m": 1.0, "phi_deg": 0.0},
+            "follower": {"leader": "leader", "rho_m": 1.0, "phi_deg": 0.0, "pose": {"x_m": -1.0}},
         },
     }
     raw = apply_overrides(raw, list(overrides))

@@ -1,0 +1,90 @@
+"""Footprint geometry and contact counting (pure), and the scenario's footprint checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from synform.scenario.fields import ScenarioError
+from synform.scenario.loading import scenario_from_dict
+from synform.sim_world.footprints import Obstacle, footprint_report, surface_distance_m
+
+
+def test_surface_distance_is_centre_distance_minus_both_radii() -> None:
+    assert surface_distance_m((0.0, 0.0), 0.2, (3.0, 4.0), 0.3) == pytest.approx(4.5)
+    assert surface_distance_m((0.0, 0.0), 0.5, (0.6, 0.0), 0.5) == pytest.approx(-0.4)
+
+
+def test_one_contact_is_counted_once_however_long_it_lasts() -> None:
+    # b sits still; a passes through it (overlap for several samples), leaves, comes back.
+    t = np.arange(9) * 0.1
+    ax = np.array([-2.0, -1.0, -0.3, 0.0, 0.3, 1.0, 2.0, 0.1, 2.0])
+    pos = {"a": np.c_[ax, np.zeros(9)], "b": np.zeros((9, 2))}
+    rep = footprint_report(t, pos, {"a": 0.2, "b": 0.2}, ())
+    assert [(e["who"], e["whom"], e["t_s"]) for e in rep.collision_events] == [
+        ("a", "b", pytest.approx(0.2)),
+        ("a", "b", pytest.approx(0.7)),
+    ]
+    assert rep.collision_events[0]["overlap_m"] == pytest.approx(0.4)  # centres coincide
+    assert rep.min_separation_m == {"a": 0.0, "b": 0.0}
+    assert rep.min_obstacle_clearance_m == {"a": None, "b": None}
+
+
+def test_touching_without_overlap_is_no_contact_and_clearance_is_surface_to_surface() -> None:
+    t = [0.0, 0.1]
+    pos = {"a": np.array([[0.0, 0.0], [0.0, 0.0]]), "b": np.array([[0.4, 0.0], [1.0, 0.0]])}
+    obs = (Obstacle(0.0, 1.5, 1.0), Obstacle(0.0, -3.0, 0.5))
+    rep = footprint_report(t, pos, {"a": 0.2, "b": 0.2}, obs)
+    assert rep.collision_events == []
+    assert rep.min_separation_m["a"] == pytest.approx(0.4)
+    assert rep.min_obstacle_clearance_m["a"] == pytest.approx(0.3)  # 1.5 - 1.0 - 0.2
+    b_clear = min(math.hypot(1.0, 1.5), math.hypot(0.4, 1.5)) - 1.2
+    assert rep.min_obstacle_clearance_m["b"] == pytest.approx(b_clear)
+
+
+def test_robot_into_obstacle_is_an_event_naming_the_obstacle() -> None:
+    t = [0.0, 0.1, 0.2]
+    pos = {"a": np.array([[0.0, 0.0], [0.9, 0.0], [0.0, 0.0]])}
+    rep = footprint_report(t, pos, {"a": 0.2}, (Obstacle(2.0, 0.0, 1.0),))
+    assert len(rep.collision_events) == 1
+    ev = rep.collision_events[0]
+    assert (ev["who"], ev["whom"], ev["kind"], ev["t_s"]) == ("a", "obstacles.0", "obstacle", 0.1)
+    assert rep.min_obstacle_clearance_m["a"] == pytest.approx(-0.1)
+    assert rep.min_separation_m["a"] is None  # no other robot
+
+
+def _pair(**extra: object) -> dict:
+    robots = {
+        "leader": {"reference": {"v_mps": 1.0, "w_radps": 0.0}},
+        "f1": {"leader": "leader", "rho_m": 1.0, "phi_deg": 0.0, "pose": {"x_m": -1.0}},
+    }
+    return {"robots": robots, **extra}
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        (lambda s: s["robots"]["f1"].update(pose={"x_m": -0.3}), "robots.f1.pose: its footprint"),
+        (lambda s: s["robots"]["f1"].update(radius_m=-0.1), "robots.f1.radius_m"),
+        (lambda s: s["robots"]["f1"].update(sensing_range_m=-1), "robots.f1.sensing_range_m"),
+        (lambda s: s.update(obstacles=[{"x_m": 3, "y_m": 0, "radius_m": -1}]), "obstacles.0"),
+        (
+            lambda s: s.update(obstacles=[{"x_m": -1.5, "y_m": 0.0, "radius_m": 0.4}]),
+            "robots.f1.pose: the robot starts inside obstacles.0",
+        ),
+    ],
+)
+def test_bad_footprints_are_one_line_errors(change, needle: str) -> None:
+    raw = _pair()
+    change(raw)
+    with pytest.raises(ScenarioError, match=needle) as exc:
+        scenario_from_dict(raw)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_valid_scenario_with_obstacles_loads() -> None:
+    scn = scenario_from_dict(_pair(obstacles=[{"x_m": 3.0, "y_m": 0.0, "radius_m": 0.5}]))
+    assert scn.obstacles[0].radius_m == 0.5
+    assert scn.robots["f1"].radius_m == 0.2
