@@ -3,7 +3,8 @@
 The root robot tracks a *virtual leader* that sits at its own pose and moves with the
 reference ``(v_r, ω_r)``, with ``ρ_d = φ_d = 0``; a follower tracks its leader's state
 for this instant as its delay strategy (``agents.delay``) reconstructs it. Each tick:
-pose -> leader state -> error (eq. 10) -> controller -> command, and the robot's own
+pose (and what the robot's range sensor sees) -> leader state -> error (eq. 10) ->
+controller (keeping its distance from what it senses) -> command, and the robot's own
 predicted trajectory goes out as its message (Fig. 6).
 
 Pure: the caller passes the time, the measured pose and the received messages.
@@ -18,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from synform.agents.control.avoidance import object_params
 from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
 from synform.agents.control.mpc import MpcController, MpcParams
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
 from synform.agents.tracking_error import tracking_error
-from synform.messages import Received, StateMsg
+from synform.messages import Received, Sensed, StateMsg
 from synform.sim_world.unicycle import rollout
 
 
@@ -41,6 +43,7 @@ class AgentSpec:
     io: IoLinearizationParams = field(default_factory=IoLinearizationParams)
     delay: DelayParams = field(default_factory=lambda: DelayParams(0, 0, 0.1, 10))
     mpc_compiled: tuple[Any, str] | None = None  # the shell's compiled solver (MpcController)
+    radius_m: float = 0.2  # own footprint (the MPC keeps it clear of what it senses)
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +85,9 @@ class UnifiedAgent:
         local_time_s: float,
         pose: tuple[float, float, float],
         inbox: Sequence[Received] = (),
+        sensed: Sequence[Sensed] = (),
     ) -> TickResult:
+        """One sampling instant; ``sensed`` is what the range sensor sees now."""
         spec = self.spec
         n, dt = spec.mpc.horizon, spec.mpc.period_s
         assert all(math.isfinite(c) for c in pose), "shells pass only validated, finite poses"
@@ -110,7 +115,9 @@ class UnifiedAgent:
             leader_pose = (float(leader[0]), float(leader[1]), float(leader[2]))
             leader_vel = (float(leader[3]), float(leader[4]))
             error = tracking_error(pose, leader_pose, rho, phi, spec.mpc.d_m)
-            commands, solve_ms = self._control(pose, leader_pose, leader_vel, error, rho, phi)
+            commands, solve_ms = self._control(
+                pose, leader_pose, leader_vel, error, rho, phi, sensed
+            )
             if commands is None:
                 action, commands = "brake", self._brake(n)
 
@@ -125,10 +132,14 @@ class UnifiedAgent:
         )
         return TickResult(self.velocity, msg, action, error, estimate, solve_ms, dropped)
 
-    def _control(self, pose, leader_pose, leader_vel, error, rho, phi):
+    def _control(self, pose, leader_pose, leader_vel, error, rho, phi, sensed):
         spec = self.spec
         if self._mpc is not None:
-            sol = self._mpc.solve(error, self.velocity, leader_vel, rho, phi)
+            p = spec.mpc
+            objects = object_params(
+                pose, sensed, spec.radius_m, p.safety_margin_m, p.avoid_slots
+            )
+            sol = self._mpc.solve(error, self.velocity, leader_vel, rho, phi, pose[2], objects)
             if not np.isfinite(sol.commands).all():
                 self.solver_failures += 1
                 return None, sol.solve_ms

@@ -49,14 +49,28 @@ class CommandMsg:
 
 
 @dataclass(frozen=True, slots=True)
+class Sensed:
+    """One object a robot's range sensor sees: a disc in world coordinates, with its
+    velocity (zero for an obstacle)."""
+
+    x_m: float
+    y_m: float
+    radius_m: float
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
 class PoseMsg:
-    """A robot's true pose as the world computed it (world -> agent, monitors)."""
+    """A robot's true pose as the world computed it (world -> agent, monitors), and in a
+    query's reply what its range sensor sees at the same instant."""
 
     robot: str
     x_m: float
     y_m: float
     theta_rad: float
     t_s: float  # the world's true time: for monitors only, never for control
+    sensed: tuple[Sensed, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

@@ -88,3 +88,22 @@ def test_a_valid_scenario_with_obstacles_loads() -> None:
     scn = scenario_from_dict(_pair(obstacles=[{"x_m": 3.0, "y_m": 0.0, "radius_m": 0.5}]))
     assert scn.obstacles[0].radius_m == 0.5
     assert scn.robots["f1"].radius_m == 0.2
+
+
+def test_the_range_sensor_sees_what_is_within_range_nearest_first() -> None:
+    from synform.sim_world.run_spec import RobotSpec, RunSpec
+    from synform.sim_world.sensing import sense
+    from synform.sim_world.world import World
+
+    robots = {
+        "a": RobotSpec((0.0, 0.0, 0.0), sensing_range_m=2.0),
+        "b": RobotSpec((2.3, 0.0, math.pi / 2), leader="a"),  # surface gap 1.9: seen
+        "c": RobotSpec((0.0, -2.5, 0.0), leader="a"),  # gap 2.1: not seen
+    }
+    spec = RunSpec("s", 0.1, 1.0, robots, obstacles=(Obstacle(-1.5, 0.0, 0.5),))  # gap 0.8
+    world = World({rid: r.pose for rid, r in robots.items()})
+    world.apply("b", 0.0, (1.0, 0.0))
+    seen = sense(spec, world, "a", 0.0)
+    assert [(s.x_m, s.radius_m) for s in seen] == [(-1.5, 0.5), (2.3, 0.2)]
+    assert seen[1].vx_mps == pytest.approx(0.0, abs=1e-12) and seen[1].vy_mps == 1.0
+    assert (seen[0].vx_mps, seen[0].vy_mps) == (0.0, 0.0)  # obstacles are at rest

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synform import wire
-from synform.messages import CommandMsg, PoseMsg, Telemetry
+from synform.messages import CommandMsg, PoseMsg, Sensed, Telemetry
 from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 
 TEL = Telemetry(
@@ -49,6 +49,8 @@ def test_every_payload_round_trips() -> None:
     assert wire.decode_cmd(wire.encode_cmd(cmd)) == cmd
     pose = PoseMsg("f2", 1.0, -2.0, 0.5, 12.3)
     assert wire.decode_pose(wire.encode_pose(pose)) == pose
+    scan = PoseMsg("f2", 1.0, -2.0, 0.5, 12.3, (Sensed(3.0, 1.0, 0.5), Sensed(0, 1, 0.2, 1, -1)))
+    assert wire.decode_pose(wire.encode_pose(scan)) == scan
     assert wire.decode_telemetry(wire.encode_telemetry(TEL)) == TEL
 
 
@@ -94,6 +96,22 @@ def test_scenario_travels_whole() -> None:
 def test_bad_commands_are_refused_naming_the_field(body: dict, field: str) -> None:
     with pytest.raises(wire.WireError, match=f"^{field}:"):
         wire.decode_cmd(_pack({"v": 1, "kind": "cmd", **body}))
+
+
+@pytest.mark.parametrize(
+    ("sensed", "field"),
+    [
+        ([[0.0, 0.0, -0.1, 0.0, 0.0]], "sensed.0.radius"),
+        ([[0.0, math.nan, 0.1, 0.0, 0.0]], "sensed.0.y"),
+        ([[0.0, 0.0, 0.1, 0.0]], "sensed.0"),
+        ([[0.0, 0.0, 0.1, 0.0, 0.0]] * 65, "sensed"),
+        ("scan", "sensed"),
+    ],
+)
+def test_bad_sensor_rows_are_refused_naming_the_field(sensed: object, field: str) -> None:
+    body = {"robot": "a", "x": 0.0, "y": 0.0, "theta": 0.0, "t": 0.0, "sensed": sensed}
+    with pytest.raises(wire.WireError, match=f"^{field}[.:]"):
+        wire.decode_pose(_pack({"v": 1, "kind": "pose", **body}))
 
 
 def test_wrong_kind_or_version_is_refused() -> None:

@@ -1,9 +1,11 @@
 """Receding-horizon controller of Fig. 5, in CasADi: accelerations are the inputs.
 
-State ``(e_x, e_y, e_θ, v_i, ω_i)``, parameters ``(v_j, ω_j, ρ_d, φ_d, d)``, controls
-``(a_v, a_ω)``. Discretised so that it matches what the robot really does (zero-order-hold
-velocity commands): over period k the robot applies ``c_k = (v_k + a_v,k·δ, ω_k + a_ω,k·δ)``,
-which becomes the next velocity state, and the error evolves by eq. 11 under ``c_k``
+State ``(e_x, e_y, e_θ, v_i, ω_i)`` plus the robot's own position and heading (position
+relative to where it is now, for collision avoidance: ``agents.control.avoidance``),
+parameters ``(v_j, ω_j, ρ_d, φ_d, d)`` and the sensed objects, controls ``(a_v, a_ω)``.
+Discretised so that it matches what the robot really does (zero-order-hold velocity
+commands): over period k the robot applies ``c_k = (v_k + a_v,k·δ, ω_k + a_ω,k·δ)``, which
+becomes the next velocity state, and the error evolves by eq. 11 under ``c_k``
 (one RK4 step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
 Fig. 5 puts the R weights on ``W(0,0)``: a typo; they weigh the accelerations here.
 
@@ -22,9 +24,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from synform.agents.control.avoidance import NO, avoidance_cost, object_params
 from synform.agents.tracking_error import error_rates
 
-NX, NU, NP = 5, 2, 10  # states, controls, parameters (x0 + v_j, w_j, rho, phi, d)
+NX, NU, NM = 8, 2, 5  # states (e, v, ω, x, y, θ), controls, model parameters (v_j .. d)
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,9 @@ class MpcParams:
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
     max_iter: int = 25
+    avoid_slots: int = 4  # sensed objects the controller keeps its distance from
+    safety_margin_m: float = 0.3  # wanted surface-to-surface distance
+    avoid_weight: float = 200.0  # penalty weight of the soft safety distance
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,10 +61,14 @@ class MpcSolution:
 def _discrete_model(p: MpcParams) -> ca.Function:
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
-    par = ca.SX.sym("par", 5)  # v_j, w_j, rho_d, phi_d, d
+    par = ca.SX.sym("par", NM)  # v_j, w_j, rho_d, phi_d, d
     dt = p.period_s
     v_new = x[3] + u[0] * dt
     w_new = x[4] + u[1] * dt
+    th_mid = x[7] + 0.5 * w_new * dt  # eq. 3 over one period (midpoint heading)
+    pose_next = ca.vertcat(
+        x[5] + v_new * dt * ca.cos(th_mid), x[6] + v_new * dt * ca.sin(th_mid), x[7] + w_new * dt
+    )
 
     def f(e: ca.SX) -> ca.SX:
         return ca.vertcat(
@@ -73,7 +83,7 @@ def _discrete_model(p: MpcParams) -> ca.Function:
     k3 = f(e + 0.5 * dt * k2)
     k4 = f(e + dt * k3)
     e_next = e + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new)])
+    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new, pose_next)])
 
 
 @functools.lru_cache(maxsize=8)
@@ -84,17 +94,27 @@ def nlp_solver(p: MpcParams) -> ca.Function:
     step = _discrete_model(p)
     xs = ca.SX.sym("X", NX, n + 1)
     us = ca.SX.sym("U", NU, n)
-    par = ca.SX.sym("P", NP)
+    par = ca.SX.sym("P", n_params(p))
+    objects = par[NX + NM :]
     q, r, qn = (ca.DM(w) for w in (p.q, p.r, p.q_terminal))
     cost = 0
     g = [xs[:, 0] - par[:NX]]
     for k in range(n):
         cost += ca.dot(q, xs[:3, k] ** 2) + ca.dot(r, us[:, k] ** 2)
-        g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], par[NX:]))
+        g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], par[NX : NX + NM]))
+        avoid = avoidance_cost(
+            xs[5, k + 1], xs[6, k + 1], k + 1, objects, p.period_s, p.avoid_slots
+        )
+        cost += p.avoid_weight * avoid
     cost += ca.dot(qn, xs[:3, n] ** 2)
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     nlp = {"x": w, "f": cost, "g": ca.vertcat(*g), "p": par}
     return ca.nlpsol("mpc", _solver_plugin(p), nlp, _options(p))
+
+
+def n_params(p: MpcParams) -> int:
+    """Length of the NLP's parameter vector: x0, the model's parameters, the objects."""
+    return NX + NM + NO * p.avoid_slots
 
 
 def _solver_plugin(p: MpcParams) -> str:
@@ -162,7 +182,9 @@ class MpcController:
         self._stats = compiled is None  # a compiled solver keeps no statistics
 
         inf = np.inf
-        x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))
+        x_lo = np.tile(
+            [-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps, -inf, -inf, -inf], (n + 1, 1)
+        )
         x_hi = -x_lo
         x_lo[0, 3:], x_hi[0, 3:] = -inf, inf  # the current velocity is given, not bounded
         u_hi = np.tile([p.a_v_max_mps2, p.a_w_max_radps2], (n, 1))
@@ -174,6 +196,7 @@ class MpcController:
         self._w_init = np.empty_like(self._w0)  # the shifted warm start, reused every solve
         self._lam_w = ca.DM.zeros(self._w0.size)
         self._lam_g = ca.DM.zeros(self._nx_all)
+        self._no_objects = object_params((0.0, 0.0, 0.0), (), 0.0, 0.0, p.avoid_slots)
 
     def reset(self) -> None:
         """Forget the warm start (after a jump in the problem, e.g. a new leader epoch)."""
@@ -188,11 +211,17 @@ class MpcController:
         leader_velocity: tuple[float, float],
         rho_d: float,
         phi_d: float,
+        heading_rad: float = 0.0,
+        objects: np.ndarray | None = None,
     ) -> MpcSolution:
-        """Solve Fig. 5's problem from the current error and velocity."""
+        """Solve Fig. 5's problem from the current error and velocity; ``objects`` are the
+        sensed objects' slots (``avoidance.object_params``, relative to the robot)."""
         p = self.params
         n = p.horizon
-        par = np.array((*error, *own_velocity, *leader_velocity, rho_d, phi_d, p.d_m))
+        if objects is None:
+            objects = self._no_objects
+        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
+        par = np.concatenate((x0, (*leader_velocity, rho_d, phi_d, p.d_m), objects))
         # Warm start: the previous solution shifted one period; its first state is x0.
         w0, prev, nx = self._w_init, self._w0, self._nx_all
         w0[:NX] = par[:NX]

@@ -30,6 +30,9 @@ def mpc_params(scn: Scenario) -> MpcParams:
         a_w_max_radps2=c.a_w_max_radps2,
         solver=c.solver,
         max_iter=c.max_iter,
+        avoid_slots=c.avoid_slots,
+        safety_margin_m=c.safety_margin_m,
+        avoid_weight=c.avoid_weight,
     )
 
 
@@ -58,6 +61,7 @@ def agent_spec(scn: Scenario, rid: str) -> AgentSpec:
         mpc=mpc_params(scn),
         io=IoLinearizationParams(k1=scn.controller.k1, k2=scn.controller.k2),
         delay=delay_params(scn),
+        radius_m=r.radius_m,
         mpc_compiled=mpc_solver(mpc_params(scn), scn.controller.codegen)
         if r.controller == "mpc"
         else None,

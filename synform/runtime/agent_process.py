@@ -38,7 +38,7 @@ from synform import assembly, wire
 from synform.agents.alg1_unified_control import TickResult, UnifiedAgent
 from synform.agents.clock import ClockEvent, SkewedClock, first_tick_mono
 from synform.agents.delay import LeaderEstimate
-from synform.messages import CommandMsg, Received, Telemetry
+from synform.messages import CommandMsg, PoseMsg, Received, Telemetry
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus
@@ -148,7 +148,8 @@ class AgentProcess:
 
     # -- poses -----------------------------------------------------------------------------
 
-    def _fetch_pose(self) -> tuple[float, float, float] | None:
+    def _fetch_pose(self) -> PoseMsg | None:
+        """The world's reply: this robot's pose and what its range sensor sees."""
         for key, payload in self._pose.get():
             try:
                 p = wire.decode_pose(payload)
@@ -156,7 +157,7 @@ class AgentProcess:
                 self.drops.drop("pose_malformed", f"{key}: {exc}")
                 continue
             if p.robot == self.rid:
-                return (p.x_m, p.y_m, p.theta_rad)
+                return p
             self.drops.drop("pose_wrong_robot", key)
         return None
 
@@ -237,7 +238,8 @@ class AgentProcess:
             self._report(step, local_s, jitter_s, woke_s, None, None, est)
             return
         self._blind = 0
-        res = self.core.tick(step, local_s, pose, self._drain())
+        xyt = (pose.x_m, pose.y_m, pose.theta_rad)
+        res = self.core.tick(step, local_s, xyt, self._drain(), pose.sensed)
         cmd = CommandMsg(self.rid, self.core.epoch, step, *res.command)
         self._cmd.put(wire.encode_cmd(cmd))
         self._tx.put(wire.encode_state(res.message))

@@ -36,6 +36,7 @@ from synform.scenario.schema import Scenario
 from synform.sim_world.ground_truth import GroundTruth, RunRecord
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.recovery import fault_report
+from synform.sim_world.sensing import sense
 
 log = logging.getLogger("synform.world")
 TELEMETRY_GRACE_S = 0.3  # after the end: the last ticks' reports are still on their way
@@ -107,7 +108,9 @@ class WorldProcess:
                 return []  # not started: no pose yet, the agent holds
             t = self._now_locked()
             pose = self.gt.pose(rid, t)
-        return [(wire.key_pose(self.scn.fleet, rid), wire.encode_pose(PoseMsg(rid, *pose, t)))]
+            sensed = sense(self.gt.spec, self.gt.world, rid, t)  # the robot's range sensor
+        reply = PoseMsg(rid, *pose, t, sensed)
+        return [(wire.key_pose(self.scn.fleet, rid), wire.encode_pose(reply))]
 
     def _on_cmd(self, key: str, payload: bytes) -> None:
         cmd = self.drops.decoded(

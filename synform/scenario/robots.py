@@ -76,6 +76,9 @@ class ControllerCfg(_Strict):
     solver: Literal["sqp", "ipopt"] = "sqp"
     max_iter: Annotated[int, Field(ge=1, le=1000)] = 25
     codegen: bool = True  # sqp: compile the solver once into the shared cache
+    avoid_slots: Annotated[int, Field(ge=0, le=16)] = 4  # nearest sensed objects avoided
+    safety_margin_m: NonNeg = 0.3  # wanted surface-to-surface distance to them
+    avoid_weight: NonNeg = 200.0  # penalty weight of that soft safety distance
     k1: Finite = 1.0  # eq. 31 gains (io_linearization)
     k2: Finite = 1.0
 

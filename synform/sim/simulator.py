@@ -22,6 +22,7 @@ from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.records import TickRecord, WorldSamples
 from synform.sim_world.run_spec import RunSpec
+from synform.sim_world.sensing import sense
 from synform.sim_world.world import World
 from synform.wire.control import decode_state, encode_state
 from synform.wire.fields import WireError
@@ -119,7 +120,8 @@ def simulate(
             rid, step = item  # type: ignore[misc]
             rb = robots[rid]
             pose = world.pose_at(rid, t)
-            res = rb.agent.tick(step, rb.clock.local(t), pose, rb.inbox)
+            sensed = sense(spec, world, rid, t)
+            res = rb.agent.tick(step, rb.clock.local(t), pose, rb.inbox, sensed)
             rb.inbox = []
             world.apply(rid, t, res.command)
             est = res.estimate

@@ -7,7 +7,7 @@ import zlib
 
 import numpy as np
 
-from synform.messages import CommandMsg, PoseMsg, StateMsg, Telemetry
+from synform.messages import CommandMsg, PoseMsg, Sensed, StateMsg, Telemetry
 from synform.wire.fields import (
     MAX_SPEED,
     MAX_TRAJ_ROWS,
@@ -101,11 +101,35 @@ def decode_cmd(payload: bytes) -> CommandMsg:
     )
 
 
+MAX_SENSED_ROWS = 64
+
+
 def encode_pose(pose: PoseMsg) -> bytes:
-    return _pack(
-        "pose",
-        {"robot": pose.robot, "x": pose.x_m, "y": pose.y_m, "theta": pose.theta_rad, "t": pose.t_s},
-    )
+    body = {"robot": pose.robot, "x": pose.x_m, "y": pose.y_m, "theta": pose.theta_rad}
+    body["t"] = pose.t_s
+    if pose.sensed:
+        body["sensed"] = [[s.x_m, s.y_m, s.radius_m, s.vx_mps, s.vy_mps] for s in pose.sensed]
+    return _pack("pose", body)
+
+
+def _sensed(obj: dict) -> tuple[Sensed, ...]:
+    """The optional ``sensed`` rows ``[x, y, radius, vx, vy]`` of a pose reply."""
+    rows = obj.get("sensed", [])
+    if not isinstance(rows, list) or len(rows) > MAX_SENSED_ROWS:
+        raise WireError(f"sensed: expected a list of at most {MAX_SENSED_ROWS} rows")
+    out = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != 5:
+            raise WireError(f"sensed.{i}: expected [x, y, radius, vx, vy]")
+        cells = dict(zip(("x", "y", "radius", "vx", "vy"), row, strict=True))
+        try:
+            x, y = (field_float(cells, k, -1e9, 1e9) for k in ("x", "y"))
+            r = field_float(cells, "radius", 0.0, 1e6)
+            vx, vy = (field_float(cells, k, -MAX_SPEED, MAX_SPEED) for k in ("vx", "vy"))
+        except WireError as exc:
+            raise WireError(f"sensed.{i}.{exc}") from None
+        out.append(Sensed(x, y, r, vx, vy))
+    return tuple(out)
 
 
 def decode_pose(payload: bytes) -> PoseMsg:
@@ -116,6 +140,7 @@ def decode_pose(payload: bytes) -> PoseMsg:
         y_m=field_float(obj, "y", -1e9, 1e9),
         theta_rad=field_float(obj, "theta", -1e9, 1e9),
         t_s=field_float(obj, "t"),
+        sensed=_sensed(obj),
     )
 
 
