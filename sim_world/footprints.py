@@ -91,3 +91,22 @@ def footprint_report(
         {rid: min(v) if v else None for rid, v in clear.items()},
         events,
     )
+
+
+def contacts_at(
+    positions: Mapping[str, tuple[float, float]],
+    radii: Mapping[str, float],
+    obstacles: Sequence[Obstacle],
+) -> set[tuple[str, str]]:
+    """Every ``(who, whom)`` whose footprints overlap at one instant (``whom`` a robot id
+    after ``who`` in ``positions``' order, or ``obstacles.<i>``)."""
+    ids = list(positions)
+    out = set()
+    for i, a in enumerate(ids):
+        for b in ids[i + 1 :]:
+            if surface_distance_m(positions[a], radii[a], positions[b], radii[b]) < 0.0:
+                out.add((a, b))
+        for j, ob in enumerate(obstacles):
+            if surface_distance_m(positions[a], radii[a], (ob.x_m, ob.y_m), ob.radius_m) < 0.0:
+                out.add((a, obstacle_name(j)))
+    return out

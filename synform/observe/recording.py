@@ -47,6 +47,7 @@ from synform.observe.report.style import (
     robot_colors_hex,
 )
 from synform.scenario.schema import Scenario
+from synform.sim_world.footprints import Obstacle, contacts_at
 from synform.sim_world.formation import desired_pose
 from synform.sim_world.records import TickRecord, WorldSamples
 
@@ -68,6 +69,10 @@ LINK_RGBA = (170, 170, 170, 140)
 
 
 REFERENCE_RGBA = (200, 200, 200, 110)
+OBSTACLE_RGBA = (90, 90, 90, 230)
+FOOTPRINT_ALPHA = 70
+COLLISION_RGBA = (230, 20, 20, 255)
+COLLISION_UI = -7.0
 
 
 SYN_POINTS_MAX = 200  # map markers kept per follower
@@ -183,6 +188,10 @@ class FormationLogger:
         self._syn_xy: dict[str, list[tuple[float, float]]] = {}
         self._links = set(scn.links)
         self._styled: set[str] = set()
+        self._radii = {rid: r.radius_m for rid, r in scn.robots.items()}
+        self._obstacles = tuple(Obstacle(o.x_m, o.y_m, o.radius_m) for o in scn.obstacles)
+        self._contacts: set[tuple[str, str]] = set()
+        self._collision_xy: list[tuple[float, float]] = []
         self._log_static(reference_s if reference_s is not None else scn.duration_s)
 
     # -- static styling -------------------------------------------------------------------
@@ -200,6 +209,17 @@ class FormationLogger:
             ),
             static=True,
         )
+        if self._obstacles:  # discs in map units (positive radii)
+            s.log(
+                "map/obstacles",
+                rr.Points2D(
+                    [[o.x_m, o.y_m] for o in self._obstacles],
+                    radii=[o.radius_m for o in self._obstacles],
+                    colors=[OBSTACLE_RGBA],
+                    draw_order=5.0,
+                ),
+                static=True,
+            )
         for rid in self.scn.robots:
             c = self._colors[rid]
             s.log(f"series/v_mps/{rid}", rr.SeriesLines(colors=[c], names=[rid]), static=True)
@@ -305,6 +325,13 @@ class FormationLogger:
                 ),
                 rr.Points2D([[x, y]], colors=[c], radii=[BODY_UI], labels=[rid], draw_order=31.0),
             )
+            s.log(
+                f"map/footprints/{rid}",
+                rr.Points2D(
+                    [[x, y]], radii=[self._radii[rid]], colors=[(*c, FOOTPRINT_ALPHA)],
+                    draw_order=29.0,
+                ),
+            )  # fmt: skip
             trail = self._trails[rid]
             trail.append((x, y))
             if len(trail) > 1:
@@ -312,6 +339,7 @@ class FormationLogger:
                     f"map/trails/{rid}",
                     rr.LineStrips2D([list(trail)], colors=[c], radii=[TRAIL_UI], draw_order=10.0),
                 )
+        self._log_contacts()
         for leader, f in self.scn.links:
             if leader not in good or f not in good:
                 continue
@@ -338,6 +366,24 @@ class FormationLogger:
                 rr.LineStrips2D([[[xl, yl], [xf, yf]]], colors=[LINK_RGBA], radii=[LINK_UI]),
             )
             s.log(f"series/formation_error_m/{f}", rr.Scalars(err))
+
+    def _log_contacts(self) -> None:
+        """Mark every contact (overlapping footprints, docs/metrics.md) where it begins."""
+        now = contacts_at(
+            {rid: p[:2] for rid, p in self._pose.items()}, self._radii, self._obstacles
+        )
+        for who, whom in sorted(now - self._contacts):
+            self._collision_xy.append(self._pose[who][:2])
+            del self._collision_xy[:-SYN_POINTS_MAX]
+            self.stream.log("log", rr.TextLog(f"{who}: collision with {whom}", level="WARN"))
+            self.stream.log(
+                "map/collisions",
+                rr.Points2D(
+                    self._collision_xy, colors=[COLLISION_RGBA], radii=[COLLISION_UI],
+                    draw_order=45.0,
+                ),
+            )  # fmt: skip
+        self._contacts = now
 
     def event(self, ev: Mapping) -> None:
         """One event dict (``events.jsonl`` line: ``t_s``, ``event``, often ``robot``)."""

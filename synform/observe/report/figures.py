@@ -18,7 +18,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.markers import MarkerStyle
-from matplotlib.patches import Patch
+from matplotlib.patches import Circle, Patch
 from matplotlib.transforms import Affine2D
 
 from synform.observe.report.geometry import reference_path, root_robot
@@ -146,9 +146,14 @@ def trajectories(run: RunData) -> Figure:
             bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8),
             zorder=6,
         )
+    for ob in scn.obstacles:
+        ax.add_patch(Circle((ob.x_m, ob.y_m), ob.radius_m, fc="0.35", ec="black", lw=0.6, zorder=2))
     for rid, p in run.poses.items():
         c = colors[rid]
         ax.plot(p[:, 0], p[:, 1], color=c, lw=1.4, zorder=3)
+        for k in snaps:  # the footprint, a disc of the robot's radius
+            disc = Circle(p[k, :2], scn.robots[rid].radius_m, fc=c, ec=c, alpha=0.25, lw=0.6)
+            ax.add_patch(disc)
         for k in snaps[1:]:  # the start has its own marker
             ax.scatter(
                 p[k, 0], p[k, 1], marker=_heading_marker(p[k, 2]), s=70, color=c, zorder=4,
@@ -162,10 +167,21 @@ def trajectories(run: RunData) -> Figure:
             xd, yd, marker=_heading_marker(thd), s=90, facecolors="none",
             edgecolors=colors[f], linewidths=1.0, zorder=4,
         )  # fmt: skip
+    hits = _collision_points(run)
+    if hits.size:
+        ax.scatter(hits[:, 0], hits[:, 1], marker="X", s=80, color="red", edgecolors="black",
+                   linewidths=0.5, zorder=7)  # fmt: skip
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     handles = [Line2D([], [], color=colors[r], lw=1.6, label=_role(run, r)) for r in scn.robots]
+    if scn.obstacles:
+        handles.append(Patch(fc="0.35", ec="black", label="obstacle"))
+    handles.append(Patch(fc="0.3", alpha=0.25, label="footprints (snapshots)"))
+    if hits.size:
+        handles.append(
+            Line2D([], [], ls="", marker="X", color="red", mec="black", label="collision")
+        )
     handles += [
         Line2D([], [], ls="--", color="0.6", label="reference path (v_r, ω_r)"),
         Line2D([], [], color="0.55", lw=0.7, label="leader–follower links (snapshots)"),
@@ -175,6 +191,21 @@ def trajectories(run: RunData) -> Figure:
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=7)
     _suptitle(fig, run, "Trajectories")
     return fig
+
+
+def _collision_points(run: RunData) -> np.ndarray:
+    """Where each of the metrics' collision events began: the robot's position then."""
+    out = []
+    t = run.world_t_s
+    events = run.metrics.get("collision_events")
+    for ev in events if isinstance(events, list) else []:
+        if not isinstance(ev, dict) or not isinstance(ev.get("t_s"), int | float):
+            continue  # an older or hand-edited metrics file: nothing to mark
+        rid = ev.get("who")
+        if rid in run.poses and t.size:
+            k = int(np.clip(np.searchsorted(t, ev["t_s"]), 0, t.size - 1))
+            out.append(run.poses[rid][k][:2])
+    return np.asarray(out, dtype=float).reshape(-1, 2)
 
 
 # -- Figs. 10, 12, 15 ------------------------------------------------------------------------
