@@ -32,6 +32,9 @@ def mpc_params(scn: Scenario) -> MpcParams:
         max_iter=c.max_iter,
         reference=c.reference,
         q_velocity=c.q_velocity,
+        avoid_slots=c.avoid_slots,
+        safety_margin_m=c.safety_margin_m,
+        avoid_weight=c.avoid_weight,
     )
 
 
@@ -62,6 +65,7 @@ def agent_spec(scn: Scenario, rid: str) -> AgentSpec:
         io=IoLinearizationParams(k1=scn.controller.k1, k2=scn.controller.k2),
         delay=delay_params(scn),
         slot_blend_mps=scn.controller.slot_blend_mps,
+        radius_m=r.radius_m,
         mpc_compiled=mpc_solver(mpc_params(scn), scn.controller.codegen)
         if r.controller == "mpc"
         else None,
