@@ -48,6 +48,7 @@ delay = {{ dist = "constant", delay_s = {delay_s!r} }}
 [robots.leader]
 reference = {{ v_mps = 1.0, w_radps = 0.0 }}
 [robots.f1]
+pose = {{ x_m = -1.0 }}
 leader = "leader"
 rho_m = 1.0
 phi_deg = 0.0
