@@ -10,7 +10,7 @@
 x-synform:
   project: "synform-default"
   scenario: "configs/default.toml"
-  scenario_sha256: "a3977fdfe5bf9064f3192374832d67d1ea9aa40aa4919f4f4c713a0b3d686e9a"
+  scenario_sha256: "3f003c1a8f65bbccfdc5e32c2d921ab2eda28de9d2eade7d5dc80c0ede794cc3"
   overrides: []
   fleet: "demo"
   robots: ["leader", "f1", "f2", "f3", "f4"]

@@ -4,6 +4,7 @@
   computed from its leader's true pose at the same true time;
 * settle time: first time after which that error stays below the threshold to the end;
 * steady-state error: RMS over the last ``steady_window_s``;
+* largest error after first settling: from the first sample below the threshold on;
 * smoothness: largest ``|Δv|/δ`` and ``|Δω|/δ`` between consecutive commands (the first
   one measured from rest);
 * sync: first instant with ``|phase error| < δ`` -- the leader state used was predicted
@@ -17,6 +18,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from synform.sim_world.footprints import footprint_report
 from synform.sim_world.records import TickRecord, WorldSamples
 from synform.sim_world.run_spec import RunSpec
 
@@ -31,6 +33,12 @@ def settle_time_s(t: np.ndarray, err: np.ndarray, threshold_m: float) -> float |
         return float(t[0])
     last = above[-1]
     return None if last == err.size - 1 else float(t[last + 1])
+
+
+def max_error_after_settle_m(err: np.ndarray, threshold_m: float) -> float | None:
+    """Largest error from the first sample below ``threshold_m`` on; None if never below."""
+    below = np.nonzero(err < threshold_m)[0]
+    return None if below.size == 0 else float(np.max(err[below[0] :]))
 
 
 def steady_rms_m(t: np.ndarray, err: np.ndarray, window_s: float) -> float | None:
@@ -62,14 +70,16 @@ def robot_metrics(
         "settle_time_s": None,
         "steady_rms_m": None,
         "final_error_m": None,
+        "max_error_after_settle_m": None,
         "max_abs_dv_dt": float(np.max(np.abs(np.diff(v)))) / period if v.size > 1 else 0.0,
         "max_abs_dw_dt": float(np.max(np.abs(np.diff(w)))) / period if w.size > 1 else 0.0,
         "max_abs_v": float(np.max(np.abs(v))),
         "max_abs_w": float(np.max(np.abs(w))),
         "sync_time_s": None,
         "syn_points": int(counters.get("syn_points", 0)),
-        # Instants whose slot lacked its message: bridged (miss) or not (stale).
-        "buffer_misses": int(counters.get("miss", 0)) + int(counters.get("stale", 0)),
+        # Instants whose slot lacked its message: bridged (miss), not (stale), or past the
+        # extrapolation budget (stopping).
+        "buffer_misses": sum(int(counters.get(k, 0)) for k in ("miss", "stale", "stopping")),
         "solve_ms_p50": _percentile(solve, 50),
         "solve_ms_p99": _percentile(solve, 99),
         "deadline_misses": int(deadline_misses),
@@ -84,6 +94,7 @@ def robot_metrics(
             out["settle_time_s"] = settle_time_s(t, err, spec.settle_threshold_m)
             out["steady_rms_m"] = steady_rms_m(t, err, spec.steady_window_s)
             out["final_error_m"] = float(err[-1])
+            out["max_error_after_settle_m"] = max_error_after_settle_m(err, spec.settle_threshold_m)
         if r.delay_mode in SYNC_MODES:
             aligned = [
                 k for k in ticks if k.phase_error_s is not None and abs(k.phase_error_s) < period
@@ -123,6 +134,16 @@ def run_metrics(
         )
         for rid in spec.robots
     }
+    fp = footprint_report(
+        samples.t_s,
+        {rid: np.asarray(poses).reshape(-1, 3)[:, :2] for rid, poses in samples.poses.items()},
+        {rid: r.radius_m for rid, r in spec.robots.items()},
+        spec.obstacles,
+    )
+    for rid, m in robots.items():
+        m["radius_m"] = spec.robots[rid].radius_m
+        m["min_separation_m"] = fp.min_separation_m.get(rid)
+        m["min_obstacle_clearance_m"] = fp.min_obstacle_clearance_m.get(rid)
     followers = [m for m in robots.values() if m["leader"] is not None]
     settles = [m["settle_time_s"] for m in followers]
     return {
@@ -136,5 +157,7 @@ def run_metrics(
         "formation_settle_time_s": (
             max(settles) if settles and all(s is not None for s in settles) else None
         ),
+        "collisions": len(fp.collision_events),
+        "collision_events": fp.collision_events,
         "robots": robots,
     }

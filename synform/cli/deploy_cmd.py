@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from synform.cli.common import config_errors, console, fail, set_option
+from synform.cli.common import config_errors, console, fail, file_option, folder_option, set_option
 from synform.cli.runtime_common import (
     EXIT_RUNTIME,
     connect_option,
@@ -61,20 +61,16 @@ def compose_text(
 @deploy.command("compose")
 @click.argument("scenario")
 @set_option
-@click.option(
+@file_option(
     "--out",
     "out",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the compose file here (default: standard output, when no path in it is "
+    "Write the compose file here (default: standard output, when no path in it is "
     "relative to its folder).",
 )
-@click.option(
+@folder_option(
     "--secrets",
     "secrets_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="A `synform deploy secrets` folder: each service mounts its own file and logs in.",
+    "A `synform deploy secrets` folder: each service mounts its own file and logs in.",
 )
 @config_errors
 def compose(

@@ -32,6 +32,14 @@ class PoseCfg(_Strict):
     theta_deg: Finite = 0.0
 
 
+class ObstacleCfg(_Strict):
+    """A static disc obstacle."""
+
+    x_m: Finite
+    y_m: Finite
+    radius_m: Positive
+
+
 class ReferenceCfg(_Strict):
     v_mps: Finite  # v_r of Alg. 1
     w_radps: Finite  # ω_r of Alg. 1
@@ -46,6 +54,8 @@ class RobotCfg(_Strict):
     controller: Literal["mpc", "io_linearization"] = "mpc"
     delay_mode: Literal["none", "naive", "buffer", "syn_point", "envelope"] = "syn_point"
     clock: ClockCfg = ClockCfg()
+    radius_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.2  # footprint disc
+    sensing_range_m: Annotated[float, Field(ge=0.0, le=1000.0)] = 4.0  # surface to surface
 
     @property
     def phi_rad(self) -> float:
@@ -65,7 +75,18 @@ class ControllerCfg(_Strict):
     a_w_max_radps2: Positive = 5.0
     solver: Literal["sqp", "ipopt"] = "sqp"
     max_iter: Annotated[int, Field(ge=1, le=1000)] = 25
+    # docs/control.md: what the error is measured against, and the slot reference's terms.
+    reference: Literal["paper", "slot"] = "paper"
+    slot_blend_mps: Positive = 0.1  # below this forward speed the slot takes the leader's heading
+    q_velocity: tuple[NonNeg, NonNeg] = (0.5, 0.0)  # slot: weights on v - v_s, ω - ω_s
+    # Past the extrapolation: "brake" (the paper's safe state) or "glide" (the leader is
+    # assumed to stop on its last arc over stop_s; the follower stops in formation).
+    stop: Literal["brake", "glide"] = "brake"
+    stop_s: Positive = 2.0
     codegen: bool = True  # sqp: compile the solver once into the shared cache
+    avoid_slots: Annotated[int, Field(ge=0, le=16)] = 4  # nearest sensed objects avoided
+    safety_margin_m: NonNeg = 0.3  # wanted surface-to-surface distance to them
+    avoid_weight: NonNeg = 200.0  # penalty weight of that soft safety distance
     k1: Finite = 1.0  # eq. 31 gains (io_linearization)
     k2: Finite = 1.0
 
