@@ -71,3 +71,31 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path)
     assert "formation settled at" in stdout and "processes" in stdout
     for rid in scn.robots:
         assert (out / "ticks" / f"{rid}.csv").exists() and (out / "logs" / f"{rid}.log").exists()
+
+
+CURVE = [
+    *(f"robots.{f}.delay_mode=envelope" for f in ("f1", "f2", "f3", "f4")),
+    "robots.leader.reference.v_mps=1.0",
+    "robots.leader.reference.w_radps=0.25",
+]
+
+
+def test_the_slot_reference_holds_every_slot_on_a_curve_through_up(procs, tmp_path: Path) -> None:
+    # The default (slot reference) on a 4 m circle: zero steady error in the sim; through up
+    # the same real-time effects as above leave millimetres (docs/control.md).
+    duration_s = 40.0  # the sim settles at 15.1 s; the steady window is the last 10 s
+    sets = [arg for s in CURVE for arg in ("--set", s)]
+    up = procs.start(
+        synform("up", "default", "--duration", str(duration_s), *sets, "--listen",
+                free_endpoint(), "--json", str(tmp_path / "m.json"), "--quiet")
+    )  # fmt: skip
+    _, stderr = up.communicate(timeout=180)
+    assert up.returncode == 0, stderr
+    got = json.loads((tmp_path / "m.json").read_text())
+    scn = load_scenario(resolve_scenario("default"), [*CURVE, f"duration_s={duration_s}"])
+    ref = simulate(scn).metrics
+    for rid, m in got["robots"].items():
+        if m["leader"] is None:
+            continue
+        r = ref["robots"][rid]
+        assert r["steady_rms_m"] <= 0.02 and m["steady_rms_m"] <= 0.02, rid  # so they agree
