@@ -32,7 +32,6 @@ from synform.agents.tracking_error import error_rates, frame_error_rates
 NX, NU = 5, 2  # states, controls
 NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
 NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
-REFERENCES = ("paper", "slot")
 
 
 @dataclass(frozen=True)

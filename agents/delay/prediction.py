@@ -23,7 +23,7 @@ def state_ahead(
     command is held (constant-twist extrapolation) up to ``max_ahead``. Beyond it the
     estimate is None, or with ``stop_steps`` the leader glides to a stop (``glide``).
     """
-    if ahead_steps < 0.0:
+    if not ahead_steps >= 0.0:  # also NaN
         return None
     if ahead_steps > max_ahead:
         if stop_steps is None:

@@ -72,7 +72,8 @@ class LeaderSource:
 
     Counters (all cumulative): ``received``, ``late`` (its slot was already used),
     ``early`` (beyond the buffer), ``duplicate``, ``miss`` (slot empty at its instant),
-    ``stale``, ``epoch_change``, ``syn_points``, ``old_epoch``.
+    ``stale``, ``stopping`` (past the reach, gliding), ``epoch_change``, ``syn_points``,
+    ``old_epoch``.
     """
 
     mode = "abstract"
