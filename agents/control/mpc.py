@@ -1,6 +1,8 @@
 """Receding-horizon controller of Fig. 5, in CasADi: accelerations are the inputs.
 
-State ``(e_x, e_y, e_θ, v_i, ω_i)``, controls ``(a_v, a_ω)``. Two references
+State ``(e_x, e_y, e_θ, v_i, ω_i)`` plus the robot's own position and heading (position
+relative to where it is now, for collision avoidance: ``agents.control.avoidance``), controls
+``(a_v, a_ω)``; the sensed objects come last in the parameters. Two references
 (``MpcParams.reference``, docs/control.md): ``"paper"`` has Fig. 5's parameters
 ``(v_j, ω_j, ρ_d, φ_d, d)`` for the whole horizon and eq. 11 as the model; ``"slot"`` has
 the slot's ``(v_s, u_s, ω_s)`` for every period, the moving-frame error rates as the model,
@@ -27,9 +29,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from synform.agents.control.avoidance import NO, avoidance_cost, object_params
 from synform.agents.tracking_error import error_rates, frame_error_rates
 
-NX, NU = 5, 2  # states, controls
+NX, NU = 8, 2  # states (e_x, e_y, e_θ, v, ω, x, y, θ), controls
 NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
 NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
 
@@ -50,6 +53,9 @@ class MpcParams:
     max_iter: int = 25
     reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
     q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
+    avoid_slots: int = 4  # sensed objects the controller keeps its distance from
+    safety_margin_m: float = 0.3  # wanted surface-to-surface distance
+    avoid_weight: float = 200.0  # penalty weight of the soft safety distance
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +86,10 @@ def _discrete_model(p: MpcParams, rates: Callable, n_par: int) -> ca.Function:
     dt = p.period_s
     v_new = x[3] + u[0] * dt
     w_new = x[4] + u[1] * dt
+    th_mid = x[7] + 0.5 * w_new * dt  # eq. 3 over one period (midpoint heading)
+    pose_next = ca.vertcat(
+        x[5] + v_new * dt * ca.cos(th_mid), x[6] + v_new * dt * ca.sin(th_mid), x[7] + w_new * dt
+    )
 
     def f(e: ca.SX) -> ca.SX:
         return rates(e, v_new, w_new, par)
@@ -90,12 +100,13 @@ def _discrete_model(p: MpcParams, rates: Callable, n_par: int) -> ca.Function:
     k3 = f(e + 0.5 * dt * k2)
     k4 = f(e + dt * k3)
     e_next = e + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new)])
+    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new, pose_next)])
 
 
 def n_params(p: MpcParams) -> int:
-    """Length of the NLP's parameter vector for ``p.reference``."""
-    return NX + NP_PAPER if p.reference == "paper" else NX + 1 + NP_STAGE * p.horizon
+    """Length of the NLP's parameter vector for ``p.reference``, the objects included."""
+    own = NX + NP_PAPER if p.reference == "paper" else NX + 1 + NP_STAGE * p.horizon
+    return own + NO * p.avoid_slots
 
 
 @functools.lru_cache(maxsize=8)
@@ -108,7 +119,7 @@ def nlp_solver(p: MpcParams) -> ca.Function:
     par = ca.SX.sym("P", n_params(p))
     if p.reference == "paper":
         step = _discrete_model(p, _paper_rates, NP_PAPER)
-        stages = [par[NX:]] * n
+        stages = [par[NX : NX + NP_PAPER]] * n
     elif p.reference == "slot":
         step = _discrete_model(p, _slot_rates, NP_STAGE + 1)
         first = NX + 1
@@ -119,13 +130,18 @@ def nlp_solver(p: MpcParams) -> ca.Function:
     else:
         raise ValueError(f"controller.reference: unknown {p.reference!r} (use 'paper' or 'slot')")
     q, r, qn, qv = (ca.DM(w) for w in (p.q, p.r, p.q_terminal, p.q_velocity))
+    objects = par[n_params(p) - NO * p.avoid_slots :]
     cost = 0
     g = [xs[:, 0] - par[:NX]]
     for k in range(n):
         cost += ca.dot(q, xs[:3, k] ** 2) + ca.dot(r, us[:, k] ** 2)
         if p.reference == "slot":  # the command c_k against the slot's (v_s, ω_s)
-            cost += ca.dot(qv, (xs[3:, k + 1] - stages[k][[0, 2]]) ** 2)
+            cost += ca.dot(qv, (xs[3:5, k + 1] - stages[k][[0, 2]]) ** 2)
         g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], stages[k]))
+        avoid = avoidance_cost(
+            xs[5, k + 1], xs[6, k + 1], k + 1, objects, p.period_s, p.avoid_slots
+        )
+        cost += p.avoid_weight * avoid
     cost += ca.dot(qn, xs[:3, n] ** 2)
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     nlp = {"x": w, "f": cost, "g": ca.vertcat(*g), "p": par}
@@ -198,7 +214,9 @@ class MpcController:
         self._stats = compiled is None  # a compiled solver keeps no statistics
 
         inf = np.inf
-        x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))
+        x_lo = np.tile(
+            [-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps, -inf, -inf, -inf], (n + 1, 1)
+        )
         x_hi = -x_lo
         x_lo[0, 3:], x_hi[0, 3:] = -inf, inf  # the current velocity is given, not bounded
         u_hi = np.tile([p.a_v_max_mps2, p.a_w_max_radps2], (n, 1))
@@ -210,6 +228,7 @@ class MpcController:
         self._w_init = np.empty_like(self._w0)  # the shifted warm start, reused every solve
         self._lam_w = ca.DM.zeros(self._w0.size)
         self._lam_g = ca.DM.zeros(self._nx_all)
+        self._no_objects = object_params((0.0, 0.0, 0.0), (), 0.0, 0.0, p.avoid_slots)
 
     def reset(self) -> None:
         """Forget the warm start (after a jump in the problem, e.g. a new leader epoch)."""
@@ -224,29 +243,36 @@ class MpcController:
         leader_velocity: tuple[float, float],
         rho_d: float,
         phi_d: float,
+        heading_rad: float = 0.0,
+        objects: np.ndarray | None = None,
     ) -> MpcSolution:
-        """Fig. 5's problem (the paper's reference) from the current error and velocity."""
+        """Fig. 5's problem (the paper's reference) from the current error and velocity;
+        ``objects`` are the sensed objects' slots (``avoidance.object_params``)."""
         p = self.params
         assert p.reference == "paper", "the slot reference is solved by track()"
-        par = np.array((*error, *own_velocity, *leader_velocity, rho_d, phi_d, p.d_m))
-        return self._solve(par)
+        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
+        return self._solve(np.array((*x0, *leader_velocity, rho_d, phi_d, p.d_m)), objects)
 
     def track(
         self,
         error: tuple[float, float, float],
         own_velocity: tuple[float, float],
         twists: np.ndarray,
+        heading_rad: float = 0.0,
+        objects: np.ndarray | None = None,
     ) -> MpcSolution:
         """The slot reference: ``error`` against the slot's pose, ``twists`` the slot's
         ``(v_s, u_s, ω_s)`` over each of the N periods (``slot_twists``)."""
         p = self.params
         assert p.reference == "slot", "the paper's reference is solved by solve()"
         assert twists.shape == (p.horizon, NP_STAGE)
-        return self._solve(np.concatenate(((*error, *own_velocity, p.d_m), twists.ravel())))
+        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
+        return self._solve(np.concatenate((x0, (p.d_m,), twists.ravel())), objects)
 
-    def _solve(self, par: np.ndarray) -> MpcSolution:
-        """One solve; ``par`` starts with ``x0 = (e, v_i, ω_i)``."""
+    def _solve(self, own: np.ndarray, objects: np.ndarray | None) -> MpcSolution:
+        """One solve; ``own`` starts with ``x0 = (e, v_i, ω_i, 0, 0, θ_i)``."""
         n = self.params.horizon
+        par = np.concatenate((own, self._no_objects if objects is None else objects))
         # Warm start: the previous solution shifted one period; its first state is x0.
         w0, prev, nx = self._w_init, self._w0, self._nx_all
         w0[:NX] = par[:NX]

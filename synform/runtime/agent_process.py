@@ -38,7 +38,7 @@ from synform import assembly, wire
 from synform.agents.alg1_unified_control import TickResult, UnifiedAgent
 from synform.agents.clock import ClockEvent, SkewedClock, first_tick_mono
 from synform.agents.delay import LeaderEstimate
-from synform.messages import CommandMsg, Received, Telemetry
+from synform.messages import CommandMsg, PoseMsg, Received, Telemetry
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus
@@ -52,10 +52,23 @@ POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 USAGE_EVERY_REPORTS = 10
 BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
 CLOCK_FAULTS_MAX = 16  # pending live clock faults (a flood cannot grow memory)
+CLOSE_BOUND_S = 0.5  # a session close that takes longer is left to the process's exit
 
 
 def _finite_or_none(v: float | None) -> float | None:
     return v if v is not None and math.isfinite(v) else None
+
+
+def close_session(bus: Bus, rid: str) -> None:
+    """Close ``bus`` within :data:`CLOSE_BOUND_S` (its token goes with it, so the world's
+    watchdog takes over the robot); logs how long it took."""
+    t0 = time.monotonic()
+    closed = bus.close_within(CLOSE_BOUND_S)
+    took_s = time.monotonic() - t0
+    if closed:
+        log.info("%s: stopped (session closed in %.3f s)", rid, took_s)
+    else:
+        log.warning("%s: stopped (session close abandoned after %.3f s)", rid, took_s)
 
 
 def new_epoch() -> int:
@@ -77,6 +90,10 @@ class AgentProcess:
             epoch=new_epoch() if epoch is None else epoch,
             timer=time.perf_counter,
         )
+        spec = self.core.spec
+        if spec.controller == "mpc":  # a compiled solver or why not, for the deployment's log
+            how = spec.mpc_compiled[1] if spec.mpc_compiled else "interpreted (as configured)"
+            log.info("%s: MPC solver %s", rid, how)
         self.drops = DropLog(logging.getLogger(f"synform.agent.{rid}"))
         self._inbox: deque[Received] = deque()
         self._t0: float | None = None  # monotonic time of this agent's T = 0
@@ -148,7 +165,8 @@ class AgentProcess:
 
     # -- poses -----------------------------------------------------------------------------
 
-    def _fetch_pose(self) -> tuple[float, float, float] | None:
+    def _fetch_pose(self) -> PoseMsg | None:
+        """The world's reply: this robot's pose and what its range sensor sees."""
         for key, payload in self._pose.get():
             try:
                 p = wire.decode_pose(payload)
@@ -156,7 +174,7 @@ class AgentProcess:
                 self.drops.drop("pose_malformed", f"{key}: {exc}")
                 continue
             if p.robot == self.rid:
-                return (p.x_m, p.y_m, p.theta_rad)
+                return p
             self.drops.drop("pose_wrong_robot", key)
         return None
 
@@ -220,6 +238,17 @@ class AgentProcess:
             while self._instant_s(mono0, step + 1) <= done_s:  # a whole period behind
                 step += 1
                 self.skipped_ticks += 1
+        self._last_command(step)
+
+    def _last_command(self, step: int) -> None:
+        """Stopped while the world still answers: the first period of the safe stop as the
+        last command; once this agent's token is gone, the robot's watchdog in the world
+        brakes it the rest of the way."""
+        if self._blind > 0:
+            return  # the world did not answer the last instant: the run is over
+        self.core.tick_without_pose(step, self.clock.local(self._true_s()), (), brake=True)
+        v, w = self.core.velocity
+        self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
 
     def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
         local_s = self.clock.local(woke_s)
@@ -237,7 +266,8 @@ class AgentProcess:
             self._report(step, local_s, jitter_s, woke_s, None, None, est)
             return
         self._blind = 0
-        res = self.core.tick(step, local_s, pose, self._drain())
+        xyt = (pose.x_m, pose.y_m, pose.theta_rad)
+        res = self.core.tick(step, local_s, xyt, self._drain(), pose.sensed)
         cmd = CommandMsg(self.rid, self.core.epoch, step, *res.command)
         self._cmd.put(wire.encode_cmd(cmd))
         self._tx.put(wire.encode_state(res.message))
