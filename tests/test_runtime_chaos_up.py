@@ -123,6 +123,15 @@ def test_no_process_crashed_and_every_fault_is_recorded(chaos_run) -> None:
     ]  # fmt: skip
 
 
+def test_the_run_ends_with_every_process_stopping_cleanly(chaos_run) -> None:
+    code, err, m, _, _ = chaos_run
+    assert code == 0 and "warning" not in err, err
+    stopped = m["teardown"]["processes"]  # the restarted ones as they were at the end
+    assert set(stopped) == {"leader", "f1", "f2", "emulator"}
+    unclean = {n: p for n, p in stopped.items() if p["returncode"] != 0 or p["sigkilled"]}
+    assert unclean == {}, unclean
+
+
 @pytest.mark.parametrize("target", ["f1", "leader"])
 def test_a_killed_agent_restarts_with_a_new_epoch_and_the_formation_recovers(
     chaos_run, target: str

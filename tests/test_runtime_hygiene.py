@@ -1,14 +1,17 @@
 """`synform up` leaves no process behind: on SIGINT, on SIGTERM, when one agent dies (it
 is reported by name and the rest stop cleanly), when up itself is SIGKILLed, and when
-nothing can start."""
+nothing can start. A process lost before the world finished fails the run; one that needs
+SIGKILL after the world finished is a warning (the run's data is complete)."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
 import socket
 import subprocess
+from pathlib import Path
 
 import pytest
 from runtime_procs import Lines, synform
@@ -18,10 +21,13 @@ from synform.runtime.transport import free_endpoint
 UP_S = 60.0  # start-up (imports, solver builds) on a busy 2-core machine
 
 
-def _start_up(procs, *extra: str) -> tuple[subprocess.Popen, Lines, dict[str, int]]:
+def _start_up(
+    procs, *extra: str, duration_s: float = 30.0
+) -> tuple[subprocess.Popen, Lines, dict[str, int]]:
     up = procs.start(
-        synform("up", "default", "--duration", "30", "--listen", free_endpoint(), "--quiet", *extra)
-    )
+        synform("up", "default", "--duration", str(duration_s), "--listen", free_endpoint(),
+                "--quiet", *extra)
+    )  # fmt: skip
     err = Lines(up.stderr)
     line = err.wait_for("all processes up", UP_S)
     pids = {n: int(p) for n, p in re.findall(r"(\w+) (\d+)", line.split("(", 1)[1])}
@@ -48,6 +54,22 @@ def test_a_dead_agent_is_named_and_the_rest_stop_cleanly(procs) -> None:
     assert "stopping every other process" in text
     others = [n for n in pids if n != "f2"]
     assert not any(f"{n} (pid" in text for n in others), text  # all others stopped with 0
+    assert procs.leftovers() == []
+
+
+def test_a_child_killed_after_the_run_finished_is_a_warning(procs, tmp_path: Path) -> None:
+    metrics = tmp_path / "m.json"
+    up, err, pids = _start_up(procs, "--json", str(metrics), duration_s=3.0)
+    os.kill(pids["f3"], signal.SIGSTOP)  # deaf to SIGTERM: only SIGKILL ends it
+    assert up.wait(timeout=60) == 0
+    text = err.finish()
+    assert f"warning: f3 (pid {pids['f3']}) needed SIGKILL" in text, text
+    assert "the run had finished, its metrics are complete" in text
+    teardown = json.loads(metrics.read_text())["teardown"]
+    assert teardown["roles"]["agent"]["sigkilled"] == ["f3"]
+    f3 = teardown["processes"].pop("f3")
+    assert f3["sigkilled"] and f3["stop_s"] >= f3["grace_s"] > 0
+    assert all(p["returncode"] == 0 for p in teardown["processes"].values()), teardown
     assert procs.leftovers() == []
 
 

@@ -158,10 +158,11 @@ def test_formation_settles_across_namespaces(
     net_ns = {os.readlink(f"/proc/{p.pid}/ns/net") for p in running}
     assert len(net_ns) == len(running)  # each in a network namespace of its own ...
     assert os.readlink("/proc/self/ns/net") not in net_ns  # ... none of them the test's
-    for p in running:
-        p.send_signal(signal.SIGTERM)
-    for p in running:
-        assert p.wait(timeout=15) == 0
+    for stage in (agents, [emulator]):  # up's teardown order: the router last
+        for p in stage:
+            p.send_signal(signal.SIGTERM)
+        for p in stage:
+            assert p.wait(timeout=15) == 0  # stopped by SIGTERM, cleanly: no SIGKILL needed
     assert procs.leftovers() == []
     if case.secure:  # so the world and every agent logged in, each as itself
         assert "credentials and ACL from" in emulator.stderr.read()

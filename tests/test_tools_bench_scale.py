@@ -71,6 +71,10 @@ def test_bench_scale_writes_json(procs, tmp_path: Path) -> None:
     assert 0.0 <= got["deadline_miss_rate"] <= 1.0
     assert isinstance(got["formation_held"], bool) and got["jitter_ms_p99"] is not None
     assert got["usage"]["agent_rss_mb"]["max"] > 0 and got["emulator_msgs_per_s"] > 0
+    stops = got["stop_s"]  # SIGTERM to exit per role; the world ended the run by itself
+    assert set(stops) == {"agent", "emulator"} and stops["agent"]["n"] == 3
+    assert 0 < stops["agent"]["p50_s"] <= stops["agent"]["max_s"]
+    assert stops["agent"]["sigkilled"] == [] and stops["emulator"]["sigkilled"] == []
 
 
 def test_bench_scale_rejects_a_bad_size() -> None:

@@ -144,9 +144,13 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         if code == 0 and (dead := sup.unexpected_exit()) is not None:
             code = _error(err_console, _died(dead))  # lost before it was asked to stop
     finally:
+        t0 = time.monotonic()
         sup.stop_all()
+        stop_s = time.monotonic() - t0
         if fresh:
             shutil.rmtree(tmp / "secrets", ignore_errors=True)
+    teardown = sup.teardown(lambda name: "agent" if name in scn.robots else name)
+    err_console.print(f"synform up: {_teardown_line(teardown, stop_s)}", highlight=False)
     # Every child stopped by us must have stopped cleanly (SIGTERM before its handler was
     # installed counts as clean); the first failure was reported already. Once the world
     # has finished and written its metrics, an unclean stop is a warning: the run's data
@@ -159,10 +163,9 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
             else:
                 err_console.print(f"[yellow]synform up:[/] {_died(c)}", highlight=False)
     if code == 0:
-        teardown = sup.teardown(lambda name: "agent" if name in scn.robots else name)
+        metrics = {**json.loads(metrics_path.read_text()), "teardown": teardown}
         for path in (metrics_path, *([out_dir / "metrics.json"] if out_dir else [])):
-            write_json(path, {**json.loads(path.read_text()), "teardown": teardown})
-        metrics = json.loads(metrics_path.read_text())
+            write_json(path, metrics)
         console.print(summary_table(metrics))
         console.print(runtime_table(metrics))
         if out_dir is not None:
@@ -175,11 +178,26 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
 
 
 def _unclean(child: Child) -> str:
-    how = "needed SIGKILL" if child.sigkilled else child.describe_exit()
-    return (
-        f"{child.name} (pid {child.pid}) {how} {child.stop_s:.2f} s after SIGTERM, after the "
-        f"run had finished (its metrics are complete; log: {child.log_path})"
+    how = (
+        f"needed SIGKILL: still running {child.stop_s:.2f} s after SIGTERM "
+        f"(grace {child.grace_s:.2f} s)"
+        if child.sigkilled
+        else f"{child.describe_exit()} {child.stop_s:.2f} s after SIGTERM"
     )
+    return (
+        f"{child.name} (pid {child.pid}) {how}; the run had finished, its metrics are "
+        f"complete (log: {child.log_path})"
+    )
+
+
+def _teardown_line(teardown: dict[str, Any], took_s: float) -> str:
+    """How long stopping took, per role (SIGTERM to exit) and SIGKILLed children."""
+    parts = []
+    for role, r in teardown["roles"].items():
+        many = f" x{r['n']} p50 {r['p50_s']:.2f} s max" if r["n"] > 1 else ""
+        killed = f" (SIGKILL: {', '.join(r['sigkilled'])})" if r["sigkilled"] else ""
+        parts.append(f"{role}{many} {r['max_s']:.2f} s{killed}")
+    return f"stopped in {took_s:.2f} s: {', '.join(parts)}"
 
 
 def _error(err_console: Console, message: str) -> int:

@@ -2,10 +2,14 @@
 
 Each child is a fresh interpreter (``python -m synform.cli.main ...``: spawned, never a
 fork of a process with a Zenoh session), in a session and process group of its own, so a
-Ctrl-C in the terminal reaches only ``up``, which then stops them in order: SIGTERM to
-each group, SIGKILL after a grace period. Children also ask the kernel for SIGTERM if
-``up`` itself dies (``synform.realtime.die_with_parent``). Output goes to one log file per
-child; the tail of a dead child's log is shown with its name.
+Ctrl-C in the terminal reaches only ``up``, which then stops them in stages
+(:meth:`Supervisor.stop_all`): SIGTERM to every group of a stage at once, SIGKILL to what
+outlives the stage's grace. The grace follows the stage's own stop times: at least
+``GRACE_FLOOR_S``, and ``STRAGGLER_FACTOR`` times the latest exit so far -- load slows
+every child of a stage alike, so only a child that stays long after its peers have gone
+is killed. Children also ask the kernel for SIGTERM if ``up`` itself dies
+(``synform.realtime.die_with_parent``). Output goes to one log file per child; the tail of
+a dead child's log is shown with its name.
 
 For ``--chaos``, :meth:`Supervisor.kill` SIGKILLs a child on purpose (its exit is expected)
 and :meth:`Supervisor.respawn_later` asks for it to be started again with the same arguments
@@ -32,7 +36,11 @@ import numpy as np
 
 from synform.runtime.realtime import PARENT_ENV
 
-STOP_GRACE_S = 5.0
+# A stopping agent is bounded by its session close (``agent_process.CLOSE_BOUND_S``); a
+# stage's grace is at least ten times the slowest stop time measured (150 agents, docs/
+# reliability.md "Teardown") and grows with the stage's own exits.
+GRACE_FLOOR_S = 5.0
+STRAGGLER_FACTOR = 3.0
 
 EXIT_RUNTIME = 1  # the run itself failed (a router unreachable, a process lost)
 
@@ -46,6 +54,7 @@ class Child:
     stopping: bool = False  # we asked it to stop: its exit is expected
     chaos_killed: bool = False  # SIGKILLed on purpose by a chaos fault
     stop_s: float | None = None  # from our SIGTERM to its exit
+    grace_s: float | None = None  # its stage's grace when the stage ended
     sigkilled: bool = False  # still running when its grace ended
 
     @property
@@ -78,6 +87,7 @@ class Supervisor:
         self.children: dict[str, Child] = {}
         self.first_failure: Child | None = None  # the first child found ended on its own
         self._respawns: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self._stopped: list[Child] = []  # in the order they were stopped
 
     def spawn(self, name: str, args: list[str], append: bool = False) -> Child:
         self.logs_dir.mkdir(parents=True, exist_ok=True)
@@ -126,10 +136,12 @@ class Supervisor:
                     break
         return self.first_failure
 
-    def stop(self, names: list[str], grace_s: float = STOP_GRACE_S) -> None:
-        """SIGTERM ``names`` together, wait, SIGKILL what is left; reap all and record each
-        one's stop time (SIGTERM to exit, seen through a pidfd the moment it exits)."""
+    def stop(self, names: list[str]) -> None:
+        """One stage: SIGTERM ``names`` together, wait, SIGKILL what outlives the grace;
+        reap all and record each one's stop time (SIGTERM to exit, seen through a pidfd
+        the moment it exits)."""
         group = [self.children[n] for n in names if n in self.children]
+        self._stopped += group
         waiting: dict[int, Child] = {}
         sent = time.monotonic()
         for c in group:
@@ -141,11 +153,12 @@ class Supervisor:
         poller = select.poll()
         for fd in waiting:
             poller.register(fd, select.POLLIN)
-        deadline = sent + grace_s
-        while waiting and (left_s := deadline - time.monotonic()) > 0:
+        grace_s = GRACE_FLOOR_S
+        while waiting and (left_s := sent + grace_s - time.monotonic()) > 0:
             for fd, _ in poller.poll(1e3 * left_s):
                 c = waiting.pop(fd)
                 c.stop_s = time.monotonic() - sent
+                grace_s = max(grace_s, STRAGGLER_FACTOR * c.stop_s)
                 poller.unregister(fd)
                 os.close(fd)
                 c.popen.wait()
@@ -156,19 +169,28 @@ class Supervisor:
             c.stop_s = time.monotonic() - sent
             c.sigkilled = True
             os.close(fd)
+        for c in group:
+            c.grace_s = grace_s
 
     def stop_all(self) -> None:
-        """Agents first, then the world, the emulator (the router) last."""
-        order = [n for n in self.children if n not in ("world", "emulator")]
-        self.stop(order)
-        self.stop(["world"])
+        """Agents first (their last commands still reach a live world, whose watchdog then
+        brakes their robots), then the world and the monitor together (the monitor has seen
+        every agent's last report), the emulator last: it is the router every other
+        process's last messages and session close go through."""
+        self.stop([n for n in self.children if n not in ("world", "monitor", "emulator")])
+        self.stop(["world", "monitor"])
         self.stop(["emulator"])
 
     def teardown(self, role: Callable[[str], str]) -> dict[str, Any]:
         """Every stopped child's stop time and exit, and each ``role(name)``'s distribution."""
         procs = {
-            n: {"stop_s": c.stop_s, "sigkilled": c.sigkilled, "returncode": c.returncode}
-            for n, c in self.children.items()
+            c.name: {
+                "stop_s": c.stop_s,
+                "grace_s": c.grace_s,
+                "sigkilled": c.sigkilled,
+                "returncode": c.returncode,
+            }
+            for c in self._stopped
             if c.stop_s is not None
         }
         roles: dict[str, dict[str, Any]] = {}
