@@ -241,14 +241,15 @@ class AgentProcess:
         self._last_command(step)
 
     def _last_command(self, step: int) -> None:
-        """Stopped while the world still answers: the first period of the safe stop as the
-        last command; once this agent's token is gone, the robot's watchdog in the world
-        brakes it the rest of the way."""
-        if self._blind > 0:
-            return  # the world did not answer the last instant: the run is over
+        """Stopped while the world still answers (no blind braking yet): the first period of
+        the safe stop as the last command; once this agent's token is gone, the robot's
+        watchdog in the world brakes it the rest of the way."""
+        if self._blind > BLIND_TICKS:
+            return  # the world is gone: the run is over, or braking blind already
         self.core.tick_without_pose(step, self.clock.local(self._true_s()), (), brake=True)
         v, w = self.core.velocity
         self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
+        log.info("%s: last command (safe stop) v %.3f m/s, w %.3f rad/s", self.rid, v, w)
 
     def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
         local_s = self.clock.local(woke_s)
