@@ -29,7 +29,7 @@ def _cell(v: object) -> object:
     if v is None:
         return ""
     if isinstance(v, float):
-        return repr(v)
+        return repr(float(v))  # a numpy float's repr is "np.float64(...)"
     return v
 
 
