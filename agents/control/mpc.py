@@ -33,6 +33,7 @@ from synform.agents.control.avoidance import NO, avoidance_cost, object_params
 from synform.agents.tracking_error import error_rates, frame_error_rates
 
 NX, NU = 8, 2  # states (e_x, e_y, e_θ, v, ω, x, y, θ), controls
+QP_MAX_ITER = 50  # qrqp iterations per SQP step
 NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
 NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
 REFERENCES = ("paper", "slot")
@@ -169,6 +170,9 @@ def _options(p: MpcParams) -> dict:
                 "print_header": False,
                 "print_info": False,
                 "error_on_fail": False,
+                # The avoidance penalty is not convex; on rare iterates qrqp then wanders
+                # for thousands of iterations. Capped, the SQP step is just shorter.
+                "max_iter": QP_MAX_ITER,
             },
             "print_header": False,
             "print_iteration": False,

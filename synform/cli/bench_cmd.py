@@ -46,7 +46,8 @@ def bench() -> None:
 )
 @json_option
 def mpc(steps: int, json_path: Path | None) -> None:
-    """Shipped controller vs CasADi + IPOPT on the same closed loop (and the slot reference)."""
+    """Shipped controller vs CasADi + IPOPT on the same closed loop (also: the slot reference,
+    and four sensed obstacles)."""
     with console.status("closed loop") as status:
         result = bench_mpc.run(steps, progress=lambda name: status.update(f"closed loop: {name}"))
     _emit(result, json_path)

@@ -3,7 +3,9 @@
 Both controllers drive follower f1 of ``paper_4_1_circle`` (leader on its reference,
 no delay) from the same start; each tick's solve time and the whole agent tick are timed,
 and the two closed-loop trajectories are compared pose by pose. The shipped solver is timed
-on the same loop with the slot reference too (``slot``), whose NLP has the same size.
+on the same loop with the slot reference too (``slot``), whose NLP has the same size, and
+with four obstacles beside f1's path, all four sensed at every tick so that every object slot
+of the controller is filled (``obstacles``): the solves with collision avoidance.
 """
 
 from __future__ import annotations
@@ -17,13 +19,19 @@ import numpy as np
 from synform import assembly
 from synform.agents.alg1_unified_control import UnifiedAgent
 from synform.assembly.solver_cache import mpc_solver
-from synform.messages import Received
+from synform.messages import Received, Sensed
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim_world.world import World
 from synform.tools.bench.stats import summary_ms
 
+OBSTACLE_STEPS = (100, 200, 300, 400)  # f1's path at these ticks, without obstacles
+OBSTACLE_RADIUS_M = 0.4
+OBSTACLE_OFFSET_M = 0.3  # beside the path: f1 has to bend around each
 
-def _closed_loop(solver: str, codegen: bool, steps: int, reference: str) -> dict:
+
+def _closed_loop(
+    solver: str, codegen: bool, steps: int, reference: str, sensed: tuple[Sensed, ...] = ()
+) -> dict:
     scn = load_scenario(
         resolve_scenario("paper_4_1_circle"), [f'controller.reference="{reference}"']
     )
@@ -45,7 +53,7 @@ def _closed_loop(solver: str, codegen: bool, steps: int, reference: str) -> dict
         lead = agents["leader"].tick(k, t, world.pose_at("leader", t))
         pose = world.pose_at("f1", t)
         t0 = time.perf_counter()
-        res = agents["f1"].tick(k, t, pose, [Received(lead.message, t)])
+        res = agents["f1"].tick(k, t, pose, [Received(lead.message, t)], sensed)
         tick_ms = 1e3 * (time.perf_counter() - t0)
         if res.solve_ms is not None:
             solve.append(res.solve_ms)
@@ -58,7 +66,21 @@ def _closed_loop(solver: str, codegen: bool, steps: int, reference: str) -> dict
         "solve": summary_ms(solve),
         "python_overhead": summary_ms(overhead),
         "poses": np.asarray(poses),
+        "radius_m": specs["f1"].radius_m,
     }
+
+
+def _beside(path: np.ndarray, steps: int) -> tuple[Sensed, ...]:
+    """Obstacles just left of ``path`` (f1's poses without obstacles)."""
+    return tuple(
+        Sensed(
+            float(path[k, 0] - OBSTACLE_OFFSET_M * np.sin(path[k, 2])),
+            float(path[k, 1] + OBSTACLE_OFFSET_M * np.cos(path[k, 2])),
+            OBSTACLE_RADIUS_M,
+        )
+        for k in OBSTACLE_STEPS
+        if k < steps
+    )
 
 
 def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict:
@@ -72,6 +94,10 @@ def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict
         if progress:
             progress(name)
         out[name] = _closed_loop(solver, codegen, steps, reference)
+    if progress:
+        progress("obstacles")
+    sensed = _beside(out["shipped"]["poses"], steps)
+    out["obstacles"] = _closed_loop("sqp", True, steps, "paper", sensed)
     diff = np.hypot(*(out["shipped"]["poses"][:, :2] - out["ipopt"]["poses"][:, :2]).T)
     result = {
         "steps": steps,
@@ -79,7 +105,7 @@ def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict
         "max_trajectory_diff_m": float(diff.max()),
         "trajectory_tolerance_m": 1e-3,
     }
-    for name in ("shipped", "ipopt", "slot"):
+    for name in ("shipped", "ipopt", "slot", "obstacles"):
         r = out[name]
         result[name] = {
             "backend": r["backend"],
@@ -87,6 +113,11 @@ def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict
             "python_overhead_p50_ms": r["python_overhead"]["p50_ms"],
             "python_overhead_p99_ms": r["python_overhead"]["p99_ms"],
         }
+    xy = out["obstacles"]["poses"][:, :2]
+    result["obstacles"]["sensed_objects"] = len(sensed)
+    radius = out["obstacles"]["radius_m"]
+    gaps = [float(np.min(np.hypot(*(xy - (o.x_m, o.y_m)).T))) - o.radius_m - radius for o in sensed]
+    result["obstacles"]["min_obstacle_clearance_m"] = min(gaps) if gaps else None
     result["speedup_p50"] = result["ipopt"]["p50_ms"] / result["shipped"]["p50_ms"]
     result["same_trajectory"] = result["max_trajectory_diff_m"] <= result["trajectory_tolerance_m"]
     return result
