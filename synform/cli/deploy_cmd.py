@@ -9,11 +9,25 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from synform.cli.common import config_errors, console, fail, set_option
+from synform.cli.common import config_errors, console, fail, file_option, folder_option, set_option
+from synform.cli.runtime_common import (
+    EXIT_RUNTIME,
+    connect_option,
+    connect_timeout_option,
+    fleet_option,
+    runtime_errors,
+)
+from synform.runtime.realtime import stop_on_signals
 from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
-from synform.security.acl import ROUTER, client_processes
+from synform.security.acl import ROUTER, agent_process, client_processes
 from synform.security.credentials import DICTIONARY_FILE, SecurityError, write_secrets
-from synform.tools.deploy_compose import agent_service, compose_yaml, scenario_source
+from synform.tools.acl_check import check_acl
+from synform.tools.deploy_compose import (
+    RelativePathsError,
+    agent_service,
+    compose_yaml,
+    scenario_source,
+)
 
 
 @click.group("deploy")
@@ -26,9 +40,11 @@ def compose_text(
     overrides: tuple[str, ...],
     compose_dir: Path,
     secrets_dir: Path | None = None,
+    folderless: bool = False,
 ) -> str:
     """The compose file for ``scenario`` as the user named it, to live in ``compose_dir``;
-    with ``secrets_dir`` (a path as the user gave it), every service logs in."""
+    with ``secrets_dir`` (a path as the user gave it), every service logs in.
+    ``folderless``: for standard output (see :func:`compose_yaml`)."""
     path = resolve_scenario(scenario)
     scn = load_scenario(path, list(overrides))
     bundled = bundled_scenarios().get(scenario) == path
@@ -39,25 +55,22 @@ def compose_text(
     relative = None
     if secrets_dir is not None:
         relative = os.path.relpath(secrets_dir.resolve(), compose_dir.resolve())
-    return compose_yaml(scn, source, compose_dir, command_line, relative)
+    return compose_yaml(scn, source, compose_dir, command_line, relative, folderless)
 
 
 @deploy.command("compose")
 @click.argument("scenario")
 @set_option
-@click.option(
+@file_option(
     "--out",
     "out",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the compose file here (default: standard output).",
+    "Write the compose file here (default: standard output, when no path in it is "
+    "relative to its folder).",
 )
-@click.option(
+@folder_option(
     "--secrets",
     "secrets_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="A `synform deploy secrets` folder: each service mounts its own file and logs in.",
+    "A `synform deploy secrets` folder: each service mounts its own file and logs in.",
 )
 @config_errors
 def compose(
@@ -66,7 +79,10 @@ def compose(
     """A Docker Compose file for SCENARIO (a .toml path or a bundled name): the emulator
     router, the world, the monitor and one service per robot."""
     compose_dir = out.parent if out is not None else Path.cwd()
-    text = compose_text(scenario, overrides, compose_dir, secrets_dir)
+    try:
+        text = compose_text(scenario, overrides, compose_dir, secrets_dir, out is None)
+    except RelativePathsError as exc:
+        fail(str(exc))
     if out is None:
         click.echo(text, nl=False)
         return
@@ -114,3 +130,40 @@ def secrets(scenario: str, overrides: tuple[str, ...], out_dir: Path, force: boo
     for process in client_processes(scn):
         table.add_row(process, str(files[process]))
     console.print(table)
+
+
+@deploy.command("check-acl")
+@click.option("--robot", required=True, help="Whose credentials to probe with (agent/ROBOT).")
+@connect_option
+@fleet_option
+@connect_timeout_option
+@click.option(
+    "--secrets",
+    "secrets_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="A folder holding agent/ROBOT.json and monitor.json (`synform deploy secrets`).",
+)
+@config_errors
+@runtime_errors
+def check_acl_cmd(
+    robot: str, endpoint: str, fleet: str, connect_timeout_s: float, secrets_dir: Path
+) -> None:
+    """Against a running, secured router: log in as ROBOT's agent and put as every other
+    robot, on every link and every pose, while the monitor's session watches. Exits 1 if
+    any such put arrived (the router's access control let ROBOT impersonate another)."""
+    check = check_acl(endpoint, fleet, robot, secrets_dir, connect_timeout_s, stop_on_signals())
+    if check is None:
+        return
+    if check.arrived:
+        fail(
+            f"{agent_process(robot)} could put on {len(check.arrived)} of {len(check.forged)} "
+            f"keys it must not: {', '.join(check.arrived)}",
+            EXIT_RUNTIME,
+        )
+    console.print(
+        f"{agent_process(robot)}'s credentials: none of {len(check.forged)} forged puts "
+        f"(other robots' tx, cmd and telemetry, every link and pose) reached the monitor; "
+        f"its own tx did",
+        highlight=False,
+    )
