@@ -152,3 +152,26 @@ def test_sim_record_option_writes_a_readable_file(tmp_path: Path) -> None:
     cols = read_rrd(path)
     assert {"/map/robots/leader", "/map/robots/f1", "/map/robots/f2"} <= set(cols)
     assert max(cols["/series/v_mps/leader"]["true_time"]) == pytest.approx(2.0, abs=0.11)
+
+
+def test_footprints_and_collisions_are_on_the_map(tmp_path: Path) -> None:
+    scn = load_scenario(
+        resolve_scenario("paper_4_3"), ["obstacles=[{x_m=10.0,y_m=0.0,radius_m=0.5}]"]
+    )
+    stream = rr.RecordingStream("synform-test")
+    stream.save(tmp_path / "fp.rrd")
+    log = FormationLogger(scn, stream)
+    start = {rid: (r.pose.x_m, r.pose.y_m, 0.0) for rid, r in scn.robots.items()}
+    log.world(0.0, start)
+    log.world(0.1, {**start, "leader": (9.5, 0.0, 0.0)})  # into the obstacle: one contact
+    log.world(0.2, {**start, "leader": (9.4, 0.0, 0.0)})  # still the same contact
+    log.world(0.3, start)
+    stream.flush()
+    stream.disconnect()
+    cols = read_rrd(tmp_path / "fp.rrd")
+    for rid in scn.robots:
+        assert f"/map/footprints/{rid}" in cols
+    marks = cols["/map/collisions"]["Points2D:positions"]
+    assert len(marks) == 1 and marks[0] == [[9.5, 0.0]]
+    lines = [t[0] for t in cols["/log"]["TextLog:text"] if "collision" in t[0]]
+    assert lines == ["leader: collision with obstacles.0"]
