@@ -36,7 +36,6 @@ NX, NU = 8, 2  # states (e_x, e_y, e_θ, v, ω, x, y, θ), controls
 QP_MAX_ITER = 50  # qrqp iterations per SQP step
 NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
 NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
-REFERENCES = ("paper", "slot")
 
 
 @dataclass(frozen=True)
