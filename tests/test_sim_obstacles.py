@@ -81,3 +81,20 @@ def test_default_with_the_leader_behind_its_followers_is_collision_free(
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     _assert_safe(json.loads(out.read_text()), obstacles=False)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("robots.f1.pose={x_m=0.1,y_m=0.0}", "robots.f1.pose: its footprint overlaps"),
+        ("obstacles=[{x_m=0.0,y_m=0.1,radius_m=0.3}]", "robots.leader.pose: the robot starts"),
+        ("robots.f2.radius_m=-0.2", "robots.f2.radius_m:"),
+    ],
+)
+def test_impossible_footprints_are_one_line_errors_with_exit_2(override: str, message: str):
+    res = subprocess.run(
+        [sys.executable, "-m", "synform", "sim", "default", "--quiet", "--set", override],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert res.returncode == 2
+    assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
