@@ -13,12 +13,13 @@ import pytest
 from runtime_procs import synform
 
 from synform import wire
-from synform.messages import CommandMsg, PoseMsg
+from synform.messages import CommandMsg, PoseMsg, Sensed
 from synform.runtime.transport import Bus, free_endpoint
 
 SOLO = """
 name = "solo"
 duration_s = 2.0
+obstacles = [{ x_m = 3.0, y_m = 0.0, radius_m = 0.5 }, { x_m = 50.0, y_m = 0.0, radius_m = 0.5 }]
 [robots.leader]
 reference = { v_mps = 1.0, w_radps = 0.0 }
 """
@@ -50,6 +51,7 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
         assert started.wait(20.0)
         p0 = _pose(bus, "leader")
         assert (p0.robot, p0.x_m, p0.y_m) == ("leader", 0.0, 0.0)  # at rest until commanded
+        assert p0.sensed == (Sensed(3.0, 0.0, 0.5),)  # its range sensor: the near obstacle
         cmd = bus.publisher(wire.key_cmd("demo", "leader"))
         cmd.put(wire.encode_cmd(CommandMsg("leader", 1, 0, 1.0, 0.0)))
         for bad in (
@@ -77,6 +79,8 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
     assert m["processes"]["world"] == world.pid
     x_end = float((out / "world.csv").read_text().splitlines()[-1].split(",")[1])
     assert 1.0 < x_end < 2.0  # moved at 1 m/s from its command's arrival until t = 2 s
+    clearance = m["robots"]["leader"]["min_obstacle_clearance_m"]
+    assert m["collisions"] == 0 and clearance == pytest.approx(3.0 - 0.5 - 0.2 - x_end)
 
 
 def test_agent_without_world_holds_still_and_stops_cleanly(procs, tmp_path: Path) -> None:
