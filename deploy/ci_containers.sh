@@ -18,8 +18,6 @@ PY=$(dirname "$SYNFORM")/python
 VERSION=$("$SYNFORM" --version | awk '{print $NF}')
 IMAGE=synform:$VERSION
 MONITOR_IMAGE=synform-monitor:$VERSION
-LOCAL_BASE=localhost/synform-base:bookworm
-BASE_IMAGE=${BASE_IMAGE:-$LOCAL_BASE}
 PROJECT=synform-ci
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/synform-containers.XXXXXX")
 START=$SECONDS
@@ -62,13 +60,9 @@ say "$(podman --version), $(podman-compose --version 2>/dev/null | grep -i compo
 # --- 2. the images ------------------------------------------------------------------------
 # No image registry is reachable here, so the base is made from Debian's packages: the
 # host's apt sources (an older snapshot: hence Check-Valid-Until), without docs, and with
-# the host's extra CA certificates, which pip inside the build then trusts as the host's does.
-if [[ $BASE_IMAGE != "$LOCAL_BASE" ]]; then
-    say "base image: $BASE_IMAGE (from BASE_IMAGE)"
-elif podman image exists "$LOCAL_BASE"; then
-    say "base image: reusing $LOCAL_BASE, made $(podman image inspect -f '{{.Created}}' "$LOCAL_BASE") (podman rmi it to remake it)"
-else
-    say "base image: making $LOCAL_BASE with mmdebstrap"
+# the host's extra CA certificates, which pip inside the build then trusts as the host's
+# does. Its tag carries a hash of this recipe, so a changed recipe makes a new base.
+make_base() {  # make_base TAG
     mmdebstrap --quiet --variant=minbase --include=python3,python3-venv,ca-certificates \
         --aptopt='Acquire::Check-Valid-Until "false"' \
         --dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-exclude=/usr/share/man/*' \
@@ -76,8 +70,21 @@ else
         --customize-hook='cp /usr/local/share/ca-certificates/*.crt "$1/usr/local/share/ca-certificates/" 2>/dev/null || true' \
         --customize-hook='chroot "$1" update-ca-certificates >/dev/null' \
         --customize-hook='rm -rf "$1"/var/lib/apt/lists/* "$1"/var/cache/apt/*' \
-        bookworm - | podman import --quiet - "$LOCAL_BASE" >/dev/null
-    say "base image: made"
+        bookworm "$WORK/rootfs.tar"
+    podman import --quiet "$WORK/rootfs.tar" "$1" >/dev/null
+    rm -f "$WORK/rootfs.tar"
+}
+LOCAL_BASE=localhost/synform-base:bookworm-$(declare -f make_base | sha256sum | cut -c1-12)
+BASE_IMAGE=${BASE_IMAGE:-$LOCAL_BASE}
+t=$SECONDS
+if [[ $BASE_IMAGE != "$LOCAL_BASE" ]]; then
+    say "base image: $BASE_IMAGE (from BASE_IMAGE)"
+elif podman image exists "$LOCAL_BASE"; then
+    say "base image: reusing $LOCAL_BASE, made $(podman image inspect -f '{{.Created}}' "$LOCAL_BASE") (podman rmi it to remake it)"
+else
+    say "base image: making $LOCAL_BASE with mmdebstrap"
+    make_base "$LOCAL_BASE"
+    say "base image: made in $((SECONDS - t)) s, $(podman image inspect -f '{{.Size}}' "$LOCAL_BASE" | awk '{printf "%.0f MB", $1/1e6}')"
 fi
 build() {  # build TAG [podman build options]
     local tag=$1
