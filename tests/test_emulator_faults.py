@@ -1,6 +1,10 @@
 """Run-time faults on the real emulator process: `synform fault set` changes the traffic a
 test client sees from the next message on, `clear` restores it, a refused command changes
-nothing, and the stats the emulator publishes count what happened."""
+nothing, and the stats the emulator publishes count what happened.
+
+Nothing here waits for a fixed time: the tests wait for the emulator to answer, for the
+client's subscriptions to deliver, and for message counts (each wait has a deadline far
+above what it takes, WAIT_S, and returns as soon as its condition holds)."""
 
 from __future__ import annotations
 
@@ -25,6 +29,8 @@ from synform.scenario.loading import load_scenario, resolve_scenario, scenario_f
 
 PERIOD_S = 0.1
 SEND_EVERY_S = 0.01
+WAIT_S = 60.0  # deadline of every wait for a condition (and of `synform fault`'s answer)
+PHASE_MSGS = 40  # messages sent before, during and after a fault
 SCENARIO = f"""
 name = "faults"
 period_s = {PERIOD_S}
@@ -82,14 +88,29 @@ class Traffic:
     def sent_between(self, t0: float, t1: float) -> set[int]:
         return {k for k, t in enumerate(self.sent) if t0 <= t < t1}
 
+    def wait_sent(self, n: int) -> None:
+        """Until ``n`` more messages have been sent."""
+        target = len(self.sent) + n
+        wait_until(lambda: len(self.sent) >= target)
+
     def received(self, rcv: str) -> set[int]:
         with self._lock:
             return set(self.got[rcv])
 
 
-def fault(ep: str, *args: str) -> subprocess.CompletedProcess:
+def wait_until(cond, what: str = "condition") -> None:
+    deadline = time.monotonic() + WAIT_S
+    while not cond():
+        assert time.monotonic() < deadline, f"no {what} within {WAIT_S} s"
+        time.sleep(0.01)
+
+
+def fault(ep: str, *args: str, timeout_s: float = WAIT_S) -> subprocess.CompletedProcess:
     return subprocess.run(
-        synform("fault", "--connect", ep, *args), capture_output=True, text=True, timeout=60
+        synform("fault", "--connect", ep, "--timeout", str(timeout_s), *args),
+        capture_output=True,
+        text=True,
+        timeout=2 * WAIT_S,
     )
 
 
@@ -99,6 +120,8 @@ def emulator(procs, tmp_path: Path):
     path.write_text(SCENARIO)
     ep = free_endpoint()
     em = procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
+    with Bus.client([ep], timeout_s=WAIT_S) as bus:  # up once it answers its stats key
+        wait_until(lambda: bus.get(wire.key_emulator_stats("demo"), 1.0), "emulator answer")
     yield ep
     if em.poll() is None:
         em.terminate()
@@ -107,42 +130,46 @@ def emulator(procs, tmp_path: Path):
 
 def test_set_changes_traffic_at_once_clear_restores_it_and_stats_count(emulator) -> None:
     ep = emulator
-    with Bus.client([ep], timeout_s=20.0) as bus:
+    with Bus.client([ep], timeout_s=WAIT_S) as bus:
         traffic = Traffic(bus)
-        time.sleep(0.5)  # subscriptions reach the router
         traffic.start()
-        time.sleep(0.5)
+        # From the first message both receivers got on, every subscription delivers.
+        wait_until(lambda: traffic.received("f1") and traffic.received("f2"), "delivery")
+        first = max(min(traffic.received("f1")), min(traffic.received("f2")))
+        traffic.wait_sent(PHASE_MSGS)
         t_cli = time.monotonic()
         res = fault(ep, "set", "leader->f1", "loss=1", "duplicate=0.5")
         t_set = time.monotonic()
         assert res.returncode == 0, res.stderr
         assert "set leader->f1 (leader->f1): loss=bernoulli:1 duplicate=0.5" in res.stdout
-        time.sleep(1.0)
+        traffic.wait_sent(PHASE_MSGS)
         t_clear_cli = time.monotonic()
         res = fault(ep, "clear", "leader->f1")
         t_clear = time.monotonic()
         assert res.returncode == 0, res.stderr
-        time.sleep(0.5)
+        traffic.wait_sent(PHASE_MSGS)
         traffic.stop()
-        time.sleep(0.3)  # the last deliveries (20 ms delay)
+        last_k = len(traffic.sent) - 1
+        wait_until(lambda: last_k in traffic.received("f2"), "last delivery")
         shown = fault(ep, "--json", "show")
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and (
-            not traffic.stats
-            or traffic.stats[-1]["links"]["leader->f2"]["sent"] < len(traffic.sent)
-        ):
-            time.sleep(0.1)
+        wait_until(
+            lambda: (
+                traffic.stats
+                and traffic.stats[-1]["links"]["leader->f2"]["sent"] == len(traffic.sent)
+            ),
+            "stats of every message",
+        )
     sent = set(range(len(traffic.sent)))
     during = traffic.sent_between(t_set + PERIOD_S, t_clear_cli)
     after = traffic.sent_between(t_clear + PERIOD_S, float("inf"))
-    before = traffic.sent_between(0.0, t_cli)  # before the command was sent
+    before = traffic.sent_between(0.0, t_cli) - set(range(first))  # before the command
     got_f1, got_f2 = traffic.received("f1"), traffic.received("f2")
     assert len(during) > 20 and len(after) > 20 and len(before) > 20
     assert not during & got_f1  # loss=1 from (at most one period after) the command on
     assert after <= got_f1 and before <= got_f1  # restored by clear, untouched before
     assert len(traffic.got["f1"]) == len(got_f1)  # and the duplication with it
-    assert got_f2 == sent  # the other link never changed
-    assert len(traffic.got["f2"]) == len(sent)  # no duplicates there
+    assert set(range(first, len(sent))) <= got_f2 <= sent  # the other link never changed
+    assert len(traffic.got["f2"]) == len(got_f2)  # no duplicates there
 
     assert [e["event"] for e in traffic.events] == ["fault_set", "fault_clear"]
     assert traffic.events[0]["links"] == ["leader->f1"]
@@ -179,20 +206,20 @@ def test_a_refused_command_changes_nothing_and_says_why(emulator) -> None:
     assert '"overrides": {}' in res.stdout and '"loss": "off"' in res.stdout
     res = fault(ep, "show")  # the tables
     assert res.returncode == 0 and "link settings" in res.stdout and "link stats" in res.stdout
-    with Bus.client([ep], timeout_s=20.0) as bus:
-        (_, payload), *_ = bus.get(wire.key_emulator_stats("demo"), timeout_s=5.0)
+    with Bus.client([ep], timeout_s=WAIT_S) as bus:
+        (_, payload), *_ = bus.get(wire.key_emulator_stats("demo"), timeout_s=WAIT_S)
         assert wire.decode_emulator_stats(payload)["fault_commands"] == {
             "applied": 0,
             "refused": len(bad),
         }
         # A payload that is not a command at all: refused, answered, counted.
-        (_, reply), *_ = bus.get(wire.key_emulator_faults("demo"), 5.0, payload=b"\x00junk")
+        (_, reply), *_ = bus.get(wire.key_emulator_faults("demo"), WAIT_S, payload=b"\x00junk")
         assert not wire.decode_fault_reply(reply)["ok"]
 
 
 def test_no_emulator_is_exit_1_naming_the_endpoint() -> None:
     ep = free_endpoint()
-    res = fault(ep, "--timeout", "0.5", "show")
+    res = fault(ep, "show", timeout_s=0.5)
     assert res.returncode == 1 and ep in res.stderr and "Traceback" not in res.stderr
 
 
