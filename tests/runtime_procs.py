@@ -111,3 +111,17 @@ class Lines:
     def finish(self, timeout_s: float = 5.0) -> str:
         self._thread.join(timeout_s)
         return self.text()
+
+
+def wait_for_emulator(bus, fleet: str = "demo", timeout_s: float = 60.0) -> None:
+    """Until the emulator answers a query on its stats key.
+
+    Also a barrier for this session's declarations: they travel on the same link as the
+    query, in order, and the emulator lives in the router, so when its answer arrives the
+    router holds every subscriber declared before the call.
+    """
+    from synform import wire
+
+    deadline = time.monotonic() + timeout_s
+    while not bus.get(wire.key_emulator_stats(fleet), 1.0):
+        assert time.monotonic() < deadline, f"no emulator answered within {timeout_s} s"
