@@ -15,14 +15,14 @@ its ticks and extrapolated at the edges with the leader's recent real period.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from synform.messages import CommandMsg, Telemetry
 from synform.sim_world.formation import formation_error_m
-from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.records import TickRecord, WorldSamples, tick_record
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.world import World
 
@@ -227,32 +227,10 @@ class GroundTruth:
 
     def _row(self, tables: dict, rid: str, leader: str | None, step: int, t: _Tick) -> TickRecord:
         tel = t.telemetry
-        e: Sequence[float | None] = (tel.error if tel and tel.error else None) or (None,) * 3
         phase = None
         if tel is not None and leader is not None and tel.seq_used is not None:
             lt = self._leader_time(
                 tables, leader, t.t_true_s, tel.seq_used + (tel.ahead_steps or 0.0)
             )
             phase = None if lt is None else t.t_true_s - lt
-        return TickRecord(
-            robot=rid,
-            step=step,
-            t_true_s=t.t_true_s,
-            t_local_s=tel.t_local_s if tel else math.nan,
-            x=t.pose[0],
-            y=t.pose[1],
-            theta=t.pose[2],
-            v_cmd=t.command[0],
-            w_cmd=t.command[1],
-            e_x=e[0],
-            e_y=e[1],
-            e_theta=e[2],
-            action=tel.action if tel else "",
-            status=tel.status if tel else "",
-            seq_used=tel.seq_used if tel else None,
-            ahead_steps=tel.ahead_steps if tel else None,
-            idx=tel.idx if tel else None,
-            syn_point=bool(tel and tel.syn_point),
-            phase_error_s=phase,
-            solve_ms=tel.solve_ms if tel else None,
-        )
+        return tick_record(rid, step, t.t_true_s, t.pose, t.command, tel, phase)

@@ -5,7 +5,10 @@ The run folder's CSV columns are these field names (``docs/run_folder.md``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
+
+from synform.messages import Telemetry
 
 
 @dataclass(slots=True)
@@ -35,6 +38,43 @@ class TickRecord:
 
 
 TICK_FIELDS = tuple(f.name for f in fields(TickRecord))
+
+
+def tick_record(
+    robot: str,
+    step: int,
+    t_true_s: float,
+    pose: tuple[float, float, float] | None,
+    command: tuple[float, float],
+    tel: Telemetry | None,
+    phase_error_s: float | None = None,
+) -> TickRecord:
+    """The one mapping of an agent's report (``tel``, None if it never came) plus what
+    the shell knows (true time, true pose, the command applied) to a tick row."""
+    e = (tel.error if tel is not None else None) or (None, None, None)
+    x, y, th = pose if pose is not None else (math.nan,) * 3
+    return TickRecord(
+        robot=robot,
+        step=step,
+        t_true_s=t_true_s,
+        t_local_s=tel.t_local_s if tel is not None else math.nan,
+        x=x,
+        y=y,
+        theta=th,
+        v_cmd=command[0],
+        w_cmd=command[1],
+        e_x=e[0],
+        e_y=e[1],
+        e_theta=e[2],
+        action=tel.action if tel is not None else "",
+        status=tel.status if tel is not None else "",
+        seq_used=tel.seq_used if tel is not None else None,
+        ahead_steps=tel.ahead_steps if tel is not None else None,
+        idx=tel.idx if tel is not None else None,
+        syn_point=bool(tel is not None and tel.syn_point),
+        phase_error_s=phase_error_s,
+        solve_ms=tel.solve_ms if tel is not None else None,
+    )
 
 
 @dataclass

@@ -12,50 +12,35 @@ clock or Zenoh's timestamps; other robots' time reaches it only as ``seq`` and `
 Each sampling instant: fresh pose (a query answered by the world) -> the messages that
 arrived since the previous instant -> ``UnifiedAgent.tick`` -> command to the world,
 predicted trajectory to ``tx/<self>``, telemetry. Zenoh callbacks only validate and
-enqueue (bounded inbox); the loop decides. Until a pose arrives it holds still (it has
-sent no command, so the world keeps it at rest); a pose that does not come in time later
-skips that instant's core tick and leaves the previous command applied -- for up to
-``BLIND_TICKS`` instants in a row; after that (the world is gone or unreachable) it sends
-the safe stop (decelerate within bounds) until poses return. Either way the leader source
-still takes its messages every instant (``UnifiedAgent.tick_without_pose``), so its buffer
-stays aligned through an outage of the world or the router.
-
-Live clock faults (``control/clock/<self>``, from ``synform up --chaos``) become a clock
-event at the next instant's true time: a wall-clock step changes only ``local`` (stime),
-a drift change only the oscillator's rate from then on; the loop stays on its oscillator.
+enqueue; what an instant does -- with or without a pose, the blind-tick budget and the
+safe stop, the bounded inbox, live clock faults (``control/clock/<self>``, from
+``synform up --chaos``) -- is decided by the pure ``agents.agent_loop.AgentLoop``, the same
+the virtual-time shell drives. Until a first pose arrives the agent holds still (it has
+sent no command, so the world keeps it at rest).
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import os
 import threading
 import time
-from collections import deque
 
 from synform import assembly, wire
-from synform.agents.alg1_unified_control import TickResult, UnifiedAgent
-from synform.agents.clock import ClockEvent, SkewedClock, first_tick_mono
-from synform.agents.delay import LeaderEstimate
-from synform.messages import CommandMsg, Received, Telemetry
+from synform.agents.agent_loop import AgentLoop, Instant
+from synform.agents.alg1_unified_control import UnifiedAgent
+from synform.agents.clock import SkewedClock, first_tick_mono
+from synform.messages import CommandMsg, Received
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus
 from synform.scenario.schema import Scenario
 
 log = logging.getLogger("synform.agent")
-INBOX_MAX = 1024  # messages between two instants; far above one leader's rate
 POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 # Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
-BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
-CLOCK_FAULTS_MAX = 16  # pending live clock faults (a flood cannot grow memory)
-
-
-def _finite_or_none(v: float | None) -> float | None:
-    return v if v is not None and math.isfinite(v) else None
 
 
 def new_epoch() -> int:
@@ -70,22 +55,19 @@ class AgentProcess:
         self.bus = bus
         self.scn = scn
         self.rid = rid
-        self.clock = clock
         self.period_s = scn.period_s
         self.core = UnifiedAgent(
             assembly.agent_spec(scn, rid),
             epoch=new_epoch() if epoch is None else epoch,
             timer=time.perf_counter,
         )
+        self.loop = AgentLoop(self.core, clock)
         self.drops = DropLog(logging.getLogger(f"synform.agent.{rid}"))
-        self._inbox: deque[Received] = deque()
         self._t0: float | None = None  # monotonic time of this agent's T = 0
         self.deadline_misses = 0
         self.skipped_ticks = 0
         self._reports = 0
         self._usage = usage()
-        self._blind = 0  # instants in a row without a pose
-        self._clock_faults: deque[tuple[float, float | None]] = deque()
         fleet = scn.fleet
         self._pose_timeout_s = min(0.02, self.period_s / 2)
         self._pose = bus.querier(wire.key_pose(fleet, rid), self._pose_timeout_s)
@@ -107,16 +89,14 @@ class AgentProcess:
         if t0 is None:
             self.drops.drop("rx_before_start")
             return
-        recv_local_s = self.clock.local(time.monotonic() - t0)
+        recv_local_s = self.loop.clock.local(time.monotonic() - t0)
         msg = self.drops.decoded(
             key, payload, wire.decode_state, lambda m: m.sender, "decode_errors", "rx_wrong_sender"
         )
         if msg is None:
             return
-        if len(self._inbox) >= INBOX_MAX:
+        if not self.loop.offer(Received(msg, recv_local_s)):
             self.drops.drop("inbox_full")
-            return
-        self._inbox.append(Received(msg, recv_local_s))
 
     def _on_clock_fault(self, key: str, payload: bytes) -> None:
         try:
@@ -127,24 +107,14 @@ class AgentProcess:
         if robot != self.rid:
             self.drops.drop("clock_fault_wrong_robot", f"{robot!r} on {key}")
             return
-        if len(self._clock_faults) >= CLOCK_FAULTS_MAX:
+        if not self.loop.offer_clock_fault(step_s, drift_ppm):
             self.drops.drop("clock_fault_full")
-            return
-        self._clock_faults.append((step_s, drift_ppm))
 
     def _apply_clock_faults(self, true_s: float) -> None:
         """Pending live clock faults become events at ``true_s`` (the loop's thread only)."""
-        while self._clock_faults:
-            step_s, drift_ppm = self._clock_faults.popleft()
-            c = self.clock
-            self.clock = SkewedClock(
-                c.offset_s, c.drift_ppm, (*c.events, ClockEvent(true_s, step_s, drift_ppm))
-            )
+        for ev in self.loop.apply_clock_faults(true_s):
             log.warning("%s: clock fault at %.3f s: step %+g s, drift %s ppm",
-                        self.rid, true_s, step_s, drift_ppm)  # fmt: skip
-
-    def _drain(self) -> list[Received]:
-        return [self._inbox.popleft() for _ in range(len(self._inbox))]
+                        self.rid, ev.at_s, ev.step_s, ev.drift_ppm)  # fmt: skip
 
     # -- poses -----------------------------------------------------------------------------
 
@@ -196,18 +166,18 @@ class AgentProcess:
 
     def _instant_s(self, mono0: float, step: int) -> float:
         """Own true time of sampling instant ``step``."""
-        return self.clock.true_at_mono(mono0 + step * self.period_s)
+        return self.loop.clock.true_at_mono(mono0 + step * self.period_s)
 
     def run(self, stop: threading.Event) -> None:
         if not self._wait_first_pose(stop):
             return
         self._pose_sub.undeclare()
         assert self._t0 is not None
-        mono0 = first_tick_mono(self.clock, self.period_s, 0.0)
+        mono0 = first_tick_mono(self.loop.clock, self.period_s, 0.0)
         log.info("%s: running (epoch %d)", self.rid, self.core.epoch)
         step = 0
         while not stop.is_set():
-            if self._clock_faults:
+            if self.loop.clock_faults_pending:
                 self._apply_clock_faults(self._true_s())
             due_s = self._instant_s(mono0, step)
             # No spinning: a hundred agents share two cores (tens of µs later, for no CPU).
@@ -222,43 +192,21 @@ class AgentProcess:
                 self.skipped_ticks += 1
 
     def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
-        local_s = self.clock.local(woke_s)
+        local_s = self.loop.clock.local(woke_s)
         q0 = time.monotonic()
         pose = self._fetch_pose()
         rtt_ms = 1e3 * (time.monotonic() - q0)
         if pose is None:
             self.drops.drop("pose_timeouts")
-            self._blind += 1
-            brake = self._blind > BLIND_TICKS  # no world for a while: stop safely, blind
-            est = self.core.tick_without_pose(step, local_s, self._drain(), brake)
-            if brake:
-                v, w = self.core.velocity
-                self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
-            self._report(step, local_s, jitter_s, woke_s, None, None, est)
-            return
-        self._blind = 0
-        res = self.core.tick(step, local_s, pose, self._drain())
-        cmd = CommandMsg(self.rid, self.core.epoch, step, *res.command)
-        self._cmd.put(wire.encode_cmd(cmd))
-        self._tx.put(wire.encode_state(res.message))
-        self._report(step, local_s, jitter_s, woke_s, rtt_ms, res)
+        it = self.loop.instant(step, local_s, pose)
+        if it.command is not None:
+            self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, *it.command)))
+        if it.message is not None:
+            self._tx.put(wire.encode_state(it.message))
+        self._report(it, jitter_s, woke_s, rtt_ms if pose is not None else None)
 
-    def _blind_command(self) -> tuple[float, float]:
-        return self.core.velocity if self._blind > BLIND_TICKS else (0.0, 0.0)
-
-    def _report(
-        self,
-        step: int,
-        local_s: float,
-        jitter_s: float,
-        woke_s: float,
-        rtt_ms: float | None,
-        res: TickResult | None,
-        blind_est: LeaderEstimate | None = None,
-    ) -> None:
-        """Telemetry of one instant; ``res`` is None when there was no pose (then
-        ``blind_est`` is the leader source's estimate of that instant)."""
-        est = res.estimate if res is not None else blind_est
+    def _report(self, it: Instant, jitter_s: float, woke_s: float, rtt_ms: float | None) -> None:
+        """Telemetry of one instant."""
         counters = {
             **self.core.counters,
             "decode_errors": 0,
@@ -269,27 +217,15 @@ class AgentProcess:
             self._usage = usage()
         self._reports += 1
         cpu_s, rss_mb = self._usage
-        tel = Telemetry(
-            robot=self.rid,
-            epoch=self.core.epoch,
-            step=step,
+        tel = self.loop.telemetry(
+            it,
+            counters,
             pid=os.getpid(),
-            t_local_s=local_s,
-            action=res.action if res is not None else "no_pose",
-            status=str(est.status) if est is not None else "",
-            error=res.error if res is not None else None,
-            command=res.command if res is not None else self._blind_command(),
-            seq_used=est.seq if est is not None else None,
-            ahead_steps=est.ahead_steps if est is not None else None,
-            idx=est.idx if est is not None else None,
-            syn_point=bool(est is not None and est.syn_point),
-            solve_ms=_finite_or_none(res.solve_ms if res is not None else None),
             jitter_ms=1e3 * jitter_s,
             pose_rtt_ms=rtt_ms,
             tick_ms=1e3 * (self._true_s() - woke_s),
             deadline_misses=self.deadline_misses,
             skipped_ticks=self.skipped_ticks,
-            counters=dict(counters),
             cpu_s=cpu_s,
             rss_mb=rss_mb,
         )

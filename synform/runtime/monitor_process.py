@@ -27,13 +27,13 @@ from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
 
 from synform import wire
-from synform.messages import PoseMsg, Telemetry
+from synform.messages import PoseMsg
 from synform.observe.recording import FormationLogger, Pose
 from synform.runtime.drop_log import DropLog
 from synform.runtime.transport import Bus, Callback
 from synform.scenario.fault_commands import fault_window_events
 from synform.scenario.schema import Scenario
-from synform.sim_world.records import TickRecord
+from synform.sim_world.records import tick_record
 
 log = logging.getLogger("synform.monitor")
 
@@ -102,35 +102,6 @@ class PoseGroups:
         out = list(self._pending.items())
         self._pending.clear()
         return out
-
-
-def tick_from_telemetry(tel: Telemetry, t_true_s: float, pose: Pose | None) -> TickRecord:
-    """One tick as the monitor knows it: the agent's report at the true time it arrived
-    (phase error needs the leader's ticks in true time: the world's run folder has it)."""
-    e = tel.error or (None, None, None)
-    x, y, th = pose if pose is not None else (math.nan,) * 3
-    return TickRecord(
-        robot=tel.robot,
-        step=tel.step,
-        t_true_s=t_true_s,
-        t_local_s=tel.t_local_s,
-        x=x,
-        y=y,
-        theta=th,
-        v_cmd=tel.command[0],
-        w_cmd=tel.command[1],
-        e_x=e[0],
-        e_y=e[1],
-        e_theta=e[2],
-        action=tel.action,
-        status=tel.status,
-        seq_used=tel.seq_used,
-        ahead_steps=tel.ahead_steps,
-        idx=tel.idx,
-        syn_point=tel.syn_point,
-        phase_error_s=None,
-        solve_ms=tel.solve_ms,
-    )
 
 
 def _bound(d: OrderedDict, size: int = TX_REMEMBERED) -> bool:
@@ -249,7 +220,10 @@ class Monitor:
         if tel.action == "no_pose":  # no controller step, no command: an event, not a tick
             self.logger.event({"t_s": t, "robot": tel.robot, "event": "no_pose", "step": tel.step})
             return
-        self.logger.tick(tick_from_telemetry(tel, t, self._pose.get(tel.robot)))
+        # phase error needs the leader's ticks in true time: the world's run folder has it
+        self.logger.tick(
+            tick_record(tel.robot, tel.step, t, self._pose.get(tel.robot), tel.command, tel)
+        )
         if tel.syn_point:
             ev = {"t_s": t, "robot": tel.robot, "event": "syn_point", "seq": tel.seq_used}
             self.logger.event(ev)

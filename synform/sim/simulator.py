@@ -1,8 +1,10 @@
 """``synform sim``: the whole formation in one process, in virtual time.
 
-A seeded discrete-event loop drives the same pure core as the distributed shell: each
-robot's ticks fall where its own skewed clock puts them; every message is encoded,
-carried by its seeded link model and decoded again, exactly as across the emulator.
+A seeded discrete-event loop drives the same pure core as the distributed shell (each
+robot's ``AgentLoop`` around its ``UnifiedAgent``, the report mapped to a tick row by
+``tick_record``): each robot's ticks fall where its own skewed clock puts them; every
+message is encoded, carried by its seeded link model and decoded again, exactly as
+across the emulator.
 Same scenario and seed => the same numbers (solver timings aside).
 """
 
@@ -13,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from synform import assembly
+from synform.agents.agent_loop import AgentLoop
 from synform.agents.alg1_unified_control import UnifiedAgent
 from synform.agents.clock import SkewedClock, first_tick_mono
 from synform.messages import Received
@@ -20,7 +23,7 @@ from synform.scenario.schema import Scenario
 from synform.sim.events import DELIVER, SAMPLE, TICK, EventQueue
 from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
 from synform.sim_world.metrics import run_metrics
-from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.records import TickRecord, WorldSamples, tick_record
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.world import World
 from synform.wire.control import decode_state, encode_state
@@ -58,11 +61,18 @@ class SimResult:
 @dataclass
 class _Robot:
     rid: str
-    agent: UnifiedAgent
-    clock: SkewedClock
+    loop: AgentLoop
     mono0: float  # oscillator reading of tick 0
     followers: list[str]
-    inbox: list[Received] = field(default_factory=list)
+    drops: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def agent(self) -> UnifiedAgent:
+        return self.loop.core
+
+    @property
+    def clock(self) -> SkewedClock:
+        return self.loop.clock
 
     def tick_true_s(self, step: float) -> float:
         return self.clock.true_at_mono(self.mono0 + step * self.agent.spec.mpc.period_s)
@@ -84,11 +94,11 @@ def simulate(
     robots: dict[str, _Robot] = {}
     for rid in order:
         clock = assembly.robot_clock(scn, rid)
+        # The solve-time measurement is the only wall-clock read, and it decides nothing.
+        agent = UnifiedAgent(assembly.agent_spec(scn, rid), epoch=0, timer=time.perf_counter)
         robots[rid] = _Robot(
             rid=rid,
-            # The solve-time measurement is the only wall-clock read, and it decides nothing.
-            agent=UnifiedAgent(assembly.agent_spec(scn, rid), epoch=0, timer=time.perf_counter),
-            clock=clock,
+            loop=AgentLoop(agent, clock),
             mono0=first_tick_mono(clock, period, 0.0),
             followers=[f for (s, f) in scn.links if s == rid],
         )
@@ -114,47 +124,25 @@ def simulate(
                 decode_errors[receiver] += 1
                 continue
             rb = robots[receiver]
-            rb.inbox.append(Received(msg, rb.clock.local(t)))
+            if not rb.loop.offer(Received(msg, rb.clock.local(t))):
+                rb.drops["inbox_full"] = rb.drops.get("inbox_full", 0) + 1
         elif kind == TICK:
             rid, step = item  # type: ignore[misc]
             rb = robots[rid]
             pose = world.pose_at(rid, t)
-            res = rb.agent.tick(step, rb.clock.local(t), pose, rb.inbox)
-            rb.inbox = []
-            world.apply(rid, t, res.command)
-            est = res.estimate
+            it = rb.loop.instant(step, rb.clock.local(t), pose)
+            assert it.command is not None and it.message is not None  # a pose: a core tick
+            world.apply(rid, t, it.command)
+            est = it.estimate
             phase = None
             if est is not None and est.seq is not None:
                 leader = robots[rb.agent.spec.leader_id]  # type: ignore[index]
                 phase = t - leader.tick_true_s(est.seq + est.ahead_steps)
             if est is not None and est.syn_point:
                 events.append({"t_s": t, "robot": rid, "event": "syn_point", "seq": est.seq})
-            e = res.error or (None, None, None)
-            ticks[rid].append(
-                TickRecord(
-                    robot=rid,
-                    step=step,
-                    t_true_s=t,
-                    t_local_s=rb.clock.local(t),
-                    x=pose[0],
-                    y=pose[1],
-                    theta=pose[2],
-                    v_cmd=res.command[0],
-                    w_cmd=res.command[1],
-                    e_x=e[0],
-                    e_y=e[1],
-                    e_theta=e[2],
-                    action=res.action,
-                    status=str(est.status) if est is not None else "",
-                    seq_used=est.seq if est is not None else None,
-                    ahead_steps=est.ahead_steps if est is not None else None,
-                    idx=est.idx if est is not None else None,
-                    syn_point=bool(est is not None and est.syn_point),
-                    phase_error_s=phase,
-                    solve_ms=res.solve_ms,
-                )
-            )
-            payload = encode_state(res.message)
+            tel = rb.loop.telemetry(it, {})
+            ticks[rid].append(tick_record(rid, step, t, pose, it.command, tel, phase))
+            payload = encode_state(it.message)
             for f in rb.followers:
                 for t_deliver, delivered in links[(rid, f)].transmit(t, payload):
                     push(t_deliver, DELIVER, (f, delivered))
@@ -167,6 +155,7 @@ def simulate(
     counters = {}
     for rid, rb in robots.items():
         c = dict(rb.agent.counters)
+        c.update(rb.drops)
         c["decode_errors"] = decode_errors[rid]
         c["solver_failures"] = rb.agent.solver_failures
         counters[rid] = c

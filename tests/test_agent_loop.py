@@ -1,0 +1,62 @@
+"""The agent's per-instant decisions around its controller (agents/agent_loop.py), pure."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+from synform import assembly
+from synform.agents.agent_loop import BLIND_TICKS, AgentLoop
+from synform.agents.alg1_unified_control import UnifiedAgent
+from synform.agents.clock import SkewedClock
+from synform.messages import Received
+from synform.scenario.loading import load_scenario, resolve_scenario
+
+TRIO = load_scenario(resolve_scenario("chaos_trio"))
+
+
+def _loop(rid: str, **kw) -> AgentLoop:
+    return AgentLoop(UnifiedAgent(assembly.agent_spec(TRIO, rid), epoch=7), SkewedClock(), **kw)
+
+
+def test_without_a_pose_it_holds_for_the_budget_then_brakes_within_bounds() -> None:
+    loop = _loop("leader")
+    pose = (0.0, 0.0, 0.0)
+    for k in range(20):  # up to speed
+        it = loop.instant(k, 0.1 * k, pose)
+        pose = (pose[0] + 0.1 * it.command[0], 0.0, 0.0)
+    v0 = loop.core.velocity[0]
+    assert v0 > 0.3
+    sent = [loop.instant(20 + k, 2.0 + 0.1 * k, None) for k in range(BLIND_TICKS + 6)]
+    assert [it.command for it in sent[:BLIND_TICKS]] == [None] * BLIND_TICKS  # hold
+    assert all(it.action == "no_pose" and it.message is None for it in sent)
+    braking = [it.command[0] for it in sent[BLIND_TICKS:]]
+    a = TRIO.controller.a_v_max_mps2 * TRIO.period_s
+    steps = [v0, *braking]
+    assert all(0.0 <= b <= p and p - b <= a + 1e-9 for p, b in itertools.pairwise(steps))
+    assert braking[-1] == 0.0  # stopped
+    it = loop.instant(40, 4.0, pose)  # the pose is back: control again, the budget reset
+    assert it.action == "control" and it.message is not None and loop.blind == 0
+
+
+def test_the_inbox_and_the_clock_faults_are_bounded() -> None:
+    leader, f1 = _loop("leader"), _loop("f1", inbox_max=4, clock_faults_max=2)
+    msg = leader.instant(0, 0.0, (0.0, 0.0, 0.0)).message
+    assert [f1.offer(Received(msg, 0.05)) for _ in range(6)] == [True] * 4 + [False] * 2
+    assert [f1.offer_clock_fault(1.0, None) for _ in range(3)] == [True, True, False]
+    events = f1.apply_clock_faults(2.5)
+    assert [(e.at_s, e.step_s) for e in events] == [(2.5, 1.0), (2.5, 1.0)]
+    assert f1.clock.local(3.0) == pytest.approx(3.0 + 2.0) and not f1.clock_faults_pending
+    f1.instant(0, 0.0, (-2.0, -1.0, 0.0))  # the inbox is drained by the instant
+    assert f1.offer(Received(msg, 0.15))
+
+
+def test_a_blind_instant_still_feeds_the_leader_source() -> None:
+    leader, f1 = _loop("leader"), _loop("f1")
+    msg = leader.instant(0, 0.0, (0.0, 0.0, 0.0)).message
+    f1.offer(Received(msg, 0.05))
+    it = f1.instant(0, 0.0, None)
+    assert it.estimate is not None and f1.core.counters["received"] == 1
+    tel = f1.telemetry(it, {"x": 1})
+    assert tel.action == "no_pose" and tel.command == (0.0, 0.0) and tel.epoch == 7
