@@ -178,6 +178,10 @@ def test_a_garbage_flood_is_counted_and_the_formation_holds(chaos_run) -> None:
     drops = m["runtime"]["world"]["drops"]
     for reason in ("cmd_malformed", "telemetry_malformed", "chaos_event_malformed"):
         assert drops.get(reason, 0) > 0, drops
-    for rid in ("f1", "f2"):
+    # Counters are the last report's: a robot restarted after the flood counts from 0 again.
+    restarted = {g["target"] for g in m["chaos"] if g["fault"] == "kill" and g["t_s"] > f["t_s"]}
+    followers = [rid for rid in ("f1", "f2") if rid not in restarted]
+    assert followers
+    for rid in followers:
         c = m["robots"][rid]["counters"]
         assert c["decode_errors"] > 0 and c["clock_fault_malformed"] > 0, c
