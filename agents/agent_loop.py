@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from synform.agents.alg1_unified_control import TickResult, UnifiedAgent
 from synform.agents.clock import ClockEvent, SkewedClock
 from synform.agents.delay import LeaderEstimate
-from synform.messages import Received, StateMsg, Telemetry
+from synform.messages import Received, Sensed, StateMsg, Telemetry
 
 BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
 INBOX_MAX = 1024  # messages between two instants; far above one leader's rate
@@ -117,10 +118,14 @@ class AgentLoop:
     # -- one instant -------------------------------------------------------------------------
 
     def instant(
-        self, step: int, local_s: float, pose: tuple[float, float, float] | None
+        self,
+        step: int,
+        local_s: float,
+        pose: tuple[float, float, float] | None,
+        sensed: Sequence[Sensed] = (),
     ) -> Instant:
         """Sampling instant ``step`` at wall-clock reading ``local_s``, with the measured
-        pose (None: none came in time)."""
+        pose (None: none came in time) and what the range sensor sees."""
         inbox = [self._inbox.popleft() for _ in range(len(self._inbox))]
         core = self.core
         if pose is None:
@@ -130,8 +135,17 @@ class AgentLoop:
             return Instant(step, local_s, core.velocity if brake else None, None, "no_pose",
                            est, None)  # fmt: skip
         self.blind = 0
-        res = core.tick(step, local_s, pose, inbox)
+        res = core.tick(step, local_s, pose, inbox, sensed)
         return Instant(step, local_s, res.command, res.message, res.action, res.estimate, res)
+
+    def last_command(self, step: int, local_s: float) -> tuple[float, float] | None:
+        """Stopping: the first period of the safe stop, to send as the last command while
+        the world still answers (None if the last instant had no pose: the run is over);
+        once the agent is gone, the robot's watchdog in the world brakes the rest."""
+        if self.blind > 0:
+            return None
+        self.core.tick_without_pose(step, local_s, (), brake=True)
+        return self.core.velocity
 
     def telemetry(
         self,

@@ -30,7 +30,7 @@ from synform import assembly, wire
 from synform.agents.agent_loop import AgentLoop, Instant
 from synform.agents.alg1_unified_control import UnifiedAgent
 from synform.agents.clock import SkewedClock, first_tick_mono
-from synform.messages import CommandMsg, Received
+from synform.messages import CommandMsg, PoseMsg, Received
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus
@@ -41,6 +41,19 @@ POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 # Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
+CLOSE_BOUND_S = 0.5  # a session close that takes longer is left to the process's exit
+
+
+def close_session(bus: Bus, rid: str) -> None:
+    """Close ``bus`` within :data:`CLOSE_BOUND_S` (its token goes with it, so the world's
+    watchdog takes over the robot); logs how long it took."""
+    t0 = time.monotonic()
+    closed = bus.close_within(CLOSE_BOUND_S)
+    took_s = time.monotonic() - t0
+    if closed:
+        log.info("%s: stopped (session closed in %.3f s)", rid, took_s)
+    else:
+        log.warning("%s: stopped (session close abandoned after %.3f s)", rid, took_s)
 
 
 def new_epoch() -> int:
@@ -62,6 +75,10 @@ class AgentProcess:
             timer=time.perf_counter,
         )
         self.loop = AgentLoop(self.core, clock)
+        spec = self.core.spec
+        if spec.controller == "mpc":  # a compiled solver or why not, for the deployment's log
+            how = spec.mpc_compiled[1] if spec.mpc_compiled else "interpreted (as configured)"
+            log.info("%s: MPC solver %s", rid, how)
         self.drops = DropLog(logging.getLogger(f"synform.agent.{rid}"))
         self._t0: float | None = None  # monotonic time of this agent's T = 0
         self.deadline_misses = 0
@@ -118,7 +135,8 @@ class AgentProcess:
 
     # -- poses -----------------------------------------------------------------------------
 
-    def _fetch_pose(self) -> tuple[float, float, float] | None:
+    def _fetch_pose(self) -> PoseMsg | None:
+        """The world's reply: this robot's pose and what its range sensor sees."""
         for key, payload in self._pose.get():
             try:
                 p = wire.decode_pose(payload)
@@ -126,7 +144,7 @@ class AgentProcess:
                 self.drops.drop("pose_malformed", f"{key}: {exc}")
                 continue
             if p.robot == self.rid:
-                return (p.x_m, p.y_m, p.theta_rad)
+                return p
             self.drops.drop("pose_wrong_robot", key)
         return None
 
@@ -190,6 +208,15 @@ class AgentProcess:
             while self._instant_s(mono0, step + 1) <= done_s:  # a whole period behind
                 step += 1
                 self.skipped_ticks += 1
+        self._last_command(step)
+
+    def _last_command(self, step: int) -> None:
+        """Stopped while the world still answers: the first period of the safe stop as the
+        last command; once this agent's token is gone, the robot's watchdog in the world
+        brakes it the rest of the way."""
+        cmd = self.loop.last_command(step, self.loop.clock.local(self._true_s()))
+        if cmd is not None:
+            self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, *cmd)))
 
     def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
         local_s = self.loop.clock.local(woke_s)
@@ -198,7 +225,8 @@ class AgentProcess:
         rtt_ms = 1e3 * (time.monotonic() - q0)
         if pose is None:
             self.drops.drop("pose_timeouts")
-        it = self.loop.instant(step, local_s, pose)
+        xyt = None if pose is None else (pose.x_m, pose.y_m, pose.theta_rad)
+        it = self.loop.instant(step, local_s, xyt, pose.sensed if pose is not None else ())
         if it.command is not None:
             self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, *it.command)))
         if it.message is not None:

@@ -25,6 +25,7 @@ from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.records import TickRecord, WorldSamples, tick_record
 from synform.sim_world.run_spec import RunSpec
+from synform.sim_world.sensing import sense
 from synform.sim_world.world import World
 from synform.wire.control import decode_state, encode_state
 from synform.wire.fields import WireError
@@ -130,7 +131,8 @@ def simulate(
             rid, step = item  # type: ignore[misc]
             rb = robots[rid]
             pose = world.pose_at(rid, t)
-            it = rb.loop.instant(step, rb.clock.local(t), pose)
+            sensed = sense(spec, world, rid, t)
+            it = rb.loop.instant(step, rb.clock.local(t), pose, sensed)
             assert it.command is not None and it.message is not None  # a pose: a core tick
             world.apply(rid, t, it.command)
             est = it.estimate
