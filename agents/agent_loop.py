@@ -140,9 +140,9 @@ class AgentLoop:
 
     def last_command(self, step: int, local_s: float) -> tuple[float, float] | None:
         """Stopping: the first period of the safe stop, to send as the last command while
-        the world still answers (None if the last instant had no pose: the run is over);
-        once the agent is gone, the robot's watchdog in the world brakes the rest."""
-        if self.blind > 0:
+        the world still answers (None once braking blind: the world is gone, or the run is
+        over); once the agent is gone, the robot's watchdog in the world brakes the rest."""
+        if self.blind > self.blind_ticks:
             return None
         self.core.tick_without_pose(step, local_s, (), brake=True)
         return self.core.velocity

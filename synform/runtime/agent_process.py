@@ -9,12 +9,16 @@ it samples when its wall clock crosses a multiple of δ (``first_tick_mono``), t
 of its *oscillator*, so drift changes its real period. It never reads another process's
 clock or Zenoh's timestamps; other robots' time reaches it only as ``seq`` and ``stime``.
 
-Each sampling instant: fresh pose (a query answered by the world) -> the messages that
-arrived since the previous instant -> ``UnifiedAgent.tick`` -> command to the world,
-predicted trajectory to ``tx/<self>``, telemetry. Zenoh callbacks only validate and
-enqueue; what an instant does -- with or without a pose, the blind-tick budget and the
-safe stop, the bounded inbox, live clock faults (``control/clock/<self>``, from
-``synform up --chaos``) -- is decided by the pure ``agents.agent_loop.AgentLoop``, the same
+Each sampling instant: fresh pose -> the messages that arrived since the previous instant
+-> ``UnifiedAgent.tick`` -> command to the world, predicted trajectory to ``tx/<self>``,
+telemetry. The command says how far away the next instant is (``next_in_s``), and the world
+answers with the pose there (``world/pose_next/<self>``), so the next instant finds its
+pose waiting (a late one is awaited up to the pose timeout); only an instant whose pose
+nobody asked for (the first one, one after a skipped instant or a missing pose) queries the
+world (``pose_queries``). Zenoh callbacks only validate and enqueue; what an instant does
+-- with or without a pose, the blind-tick budget and the safe stop, the bounded inbox,
+live clock faults (``control/clock/<self>``, from ``synform up --chaos``), the last
+command when stopping -- is decided by the pure ``agents.agent_loop.AgentLoop``, the same
 the virtual-time shell drives. Until a first pose arrives the agent holds still (it has
 sent no command, so the world keeps it at rest).
 """
@@ -41,6 +45,8 @@ POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
 # Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
+AHEAD_MAX = 8  # poses delivered ahead waiting for the next instant (one is due)
+AHEAD_POLL_S = 0.0005  # how often an instant whose pose is late looks for it
 CLOSE_BOUND_S = 0.5  # a session close that takes longer is left to the process's exit
 
 
@@ -85,6 +91,10 @@ class AgentProcess:
         self.skipped_ticks = 0
         self._reports = 0
         self._usage = usage()
+        # (step, pose) the world delivered ahead for that instant
+        self._ahead: tuple[int, PoseMsg] | None = None
+        self.pose_queries = 0
+        self._asked: int | None = None  # the instant the last command asked the pose of
         fleet = scn.fleet
         self._pose_timeout_s = min(0.02, self.period_s / 2)
         self._pose = bus.querier(wire.key_pose(fleet, rid), self._pose_timeout_s)
@@ -94,6 +104,8 @@ class AgentProcess:
         self._started = threading.Event()
         self._start_lock = threading.Lock()
         bus.subscribe(f"{wire.key_prefix(fleet)}/rx/{rid}/*", self._on_rx)
+        # Polled at each instant: its arrival time does not matter, only its step.
+        self._ahead_inbox = bus.inbox(wire.key_pose_next(fleet, rid), AHEAD_MAX)
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(wire.key_pose(fleet, rid), self._on_pose_published)
         bus.subscribe(wire.key_clock_control(fleet, rid), self._on_clock_fault)
@@ -148,6 +160,36 @@ class AgentProcess:
             self.drops.drop("pose_wrong_robot", key)
         return None
 
+    def _delivered(self, step: int) -> PoseMsg | None:
+        for key, payload in self._ahead_inbox.drain():
+            p = self.drops.decoded(
+                key, payload, wire.decode_pose, lambda p: p.robot,
+                "pose_malformed", "pose_wrong_robot",
+            )  # fmt: skip
+            if p is not None and p.step is not None:
+                self._ahead = (p.step, p)
+        ahead = self._ahead
+        return ahead[1] if ahead is not None and ahead[0] == step else None
+
+    def _pose_for(self, step: int) -> tuple[PoseMsg | None, float | None]:
+        """The pose of instant ``step``, and how long it took in ms if it was not waiting:
+        a pose asked for but not yet delivered is awaited (up to the pose timeout: a query
+        would wait for the same busy world); one never asked for is queried."""
+        pose = self._delivered(step)
+        if pose is not None:
+            return pose, None
+        q0 = time.monotonic()
+        if self._asked == step:
+            deadline = q0 + self._pose_timeout_s
+            while pose is None and time.monotonic() < deadline:
+                time.sleep(AHEAD_POLL_S)
+                pose = self._delivered(step)
+            return pose, 1e3 * (time.monotonic() - q0)
+        self.pose_queries += 1
+        q0 = time.monotonic()
+        pose = self._fetch_pose()
+        return pose, 1e3 * (time.monotonic() - q0)
+
     def _start(self, at_mono_s: float) -> None:
         """T = 0: the first sign of the world (the first of its pose publications or a
         pose reply; whichever comes first)."""
@@ -200,9 +242,10 @@ class AgentProcess:
             due_s = self._instant_s(mono0, step)
             # No spinning: a hundred agents share two cores (tens of µs later, for no CPU).
             woke_s = sleep_until(self._t0 + due_s, spin_s=0.0) - self._t0
-            self._tick(step, woke_s, woke_s - due_s)
+            next_s = self._instant_s(mono0, step + 1)
+            self._tick(step, woke_s, woke_s - due_s, next_s)
             done_s = self._true_s()
-            if done_s > self._instant_s(mono0, step + 1):
+            if done_s > next_s:
                 self.deadline_misses += 1
             step += 1
             while self._instant_s(mono0, step + 1) <= done_s:  # a whole period behind
@@ -211,27 +254,36 @@ class AgentProcess:
         self._last_command(step)
 
     def _last_command(self, step: int) -> None:
-        """Stopped while the world still answers: the first period of the safe stop as the
-        last command; once this agent's token is gone, the robot's watchdog in the world
-        brakes it the rest of the way."""
+        """Stopped while the world still answers (no blind braking yet): the first period of
+        the safe stop as the last command; once this agent's token is gone, the robot's
+        watchdog in the world brakes it the rest of the way."""
         cmd = self.loop.last_command(step, self.loop.clock.local(self._true_s()))
-        if cmd is not None:
-            self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, *cmd)))
+        if cmd is None:
+            return  # the world is gone: the run is over, or braking blind already
+        v, w = cmd
+        self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w)))
+        log.info("%s: last command (safe stop) v %.3f m/s, w %.3f rad/s", self.rid, v, w)
 
-    def _tick(self, step: int, woke_s: float, jitter_s: float) -> None:
+    def _tick(self, step: int, woke_s: float, jitter_s: float, next_s: float) -> None:
+        """Instant ``step`` (woken at true time ``woke_s``); the next one is due at
+        ``next_s``."""
         local_s = self.loop.clock.local(woke_s)
-        q0 = time.monotonic()
-        pose = self._fetch_pose()
-        rtt_ms = 1e3 * (time.monotonic() - q0)
+        pose, rtt_ms = self._pose_for(step)
         if pose is None:
             self.drops.drop("pose_timeouts")
         xyt = None if pose is None else (pose.x_m, pose.y_m, pose.theta_rad)
         it = self.loop.instant(step, local_s, xyt, pose.sensed if pose is not None else ())
         if it.command is not None:
-            self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, *it.command)))
+            self._command(step, *it.command, next_s)
         if it.message is not None:
             self._tx.put(wire.encode_state(it.message))
         self._report(it, jitter_s, woke_s, rtt_ms if pose is not None else None)
+
+    def _command(self, step: int, v: float, w: float, next_s: float) -> None:
+        """The command of instant ``step``, asking for the pose at ``next_s``."""
+        next_in_s = max(next_s - self._true_s(), 0.0)
+        self._asked = step + 1
+        self._cmd.put(wire.encode_cmd(CommandMsg(self.rid, self.core.epoch, step, v, w, next_in_s)))
 
     def _report(self, it: Instant, jitter_s: float, woke_s: float, rtt_ms: float | None) -> None:
         """Telemetry of one instant."""
@@ -240,6 +292,7 @@ class AgentProcess:
             "decode_errors": 0,
             **self.drops.counts,
             "solver_failures": self.core.solver_failures,
+            "pose_queries": self.pose_queries,
         }
         if self._reports % USAGE_EVERY_REPORTS == 0:
             self._usage = usage()
