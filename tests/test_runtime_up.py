@@ -9,7 +9,7 @@ slip in the real-time shell makes the syn points a different draw from the sim's
 envelope controls from the first messages (the bounds' safe end) and needs no lucky
 instant, so its settle time is set by geometry: 13.2-13.6 s in the sim over seeds 1-24
 (`synform sim paper_4_3_envelope --set seed=S --set duration_s=30`). Alg. 3 through `up`,
-with its derived bounds, is tests/test_reliability_up.py.
+with its derived bounds, is tests/test_runtime_chaos_up.py.
 
 Tolerances, and why. With whole-period delays drawn from the same seeded link models,
 both shells see the same delay sequence; they differ only in real-time effects: a pose is
