@@ -17,6 +17,7 @@ COMMANDS = {  # name -> "module:attribute" of its click command
     "emulator": "synform.cli.emulator_cmd:emulator",
     "fault": "synform.cli.fault_cmd:fault",
     "monitor": "synform.cli.monitor_cmd:monitor",
+    "protocol": "synform.cli.protocol_cmd:protocol",
     "report": "synform.cli.report_cmd:report",
     "sim": "synform.cli.sim_cmd:sim",
     "study": "synform.cli.study_cmd:study",

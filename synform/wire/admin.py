@@ -123,6 +123,12 @@ def _link_stats(st: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _counts(obj: Any, names: tuple[str, ...]) -> dict[str, int]:
+    if not isinstance(obj, dict):
+        raise WireError("expected a map of counters")
+    return {k: field_int(obj, k) for k in names}
+
+
 def _links(obj: dict[str, Any], name: str, decode: Any) -> dict[str, Any]:
     val = _map(obj, name)
     return {field_str({"k": k}, "k"): _nested(f"{name}.{k}", decode, v) for k, v in val.items()}
@@ -145,9 +151,7 @@ def decode_emulator_stats(payload: bytes) -> dict[str, Any]:
         "rss_mb": field_float(obj, "rss_mb", 0.0, 1e9),
         "t_s": field_float(obj, "t_s", -1e9, 1e9),
         "links": _links(obj, "links", _link_stats),
-        "relay": _links(
-            obj, "relay", lambda c: {k: field_int(c, k) for k in ("relayed", "refused")}
-        ),
+        "relay": _links(obj, "relay", lambda c: _counts(c, ("relayed", "refused"))),
         "unknown_sender": field_int(obj, "unknown_sender"),
         "pending": field_int(obj, "pending"),
         "lateness_ms": {
@@ -155,9 +159,7 @@ def decode_emulator_stats(payload: bytes) -> dict[str, Any]:
             **{q: field_opt_float(late, q, -1e6, 1e6) for q in ("p50", "p99", "max")},
         },
         "fault_commands": _nested(
-            "fault_commands",
-            lambda c: {k: field_int(c, k) for k in ("applied", "refused")},
-            _map(obj, "fault_commands", 2),
+            "fault_commands", _counts, _map(obj, "fault_commands", 2), ("applied", "refused")
         ),
     }
 

@@ -59,7 +59,7 @@ def _unpack(payload: bytes, kind: str, max_bytes: int = MAX_PAYLOAD_BYTES) -> di
         raise WireError(f"payload: not msgpack ({type(exc).__name__})") from None
     if not isinstance(obj, dict):
         raise WireError("payload: not a map")
-    if obj.get("v") != SCHEMA_VERSION:
+    if type(obj.get("v")) is not int or obj["v"] != SCHEMA_VERSION:  # not True, not 1.0
         raise WireError(f"v: expected schema version {SCHEMA_VERSION}, got {obj.get('v')!r}")
     if obj.get("kind") != kind:
         raise WireError(f"kind: expected {kind!r}, got {obj.get('kind')!r}")

@@ -86,10 +86,13 @@ def templates(robot: str) -> dict[Callable[[bytes], object], bytes]:
         "pid": 1,
         "cpu_s": 0.0,
         "rss_mb": 1.0,
+        "t_s": 0.0,
         "links": {},
+        "relay": {},
         "unknown_sender": 0,
         "pending": 0,
         "lateness_ms": {"n": 0, "p50": None, "p99": None, "max": None},
+        "fault_commands": {"applied": 0, "refused": 0},
     }
     return {
         wire.decode_state: wire.encode_state(StateMsg(robot, 1, 1, 0.0, 0.1, traj)),
