@@ -4,14 +4,17 @@
   computed from its leader's true pose at the same true time;
 * settle time: first time after which that error stays below the threshold to the end;
 * steady-state error: RMS over the last ``steady_window_s``;
-* smoothness: largest ``|Δv|/δ`` and ``|Δω|/δ`` between consecutive commands (the first
-  one measured from rest);
+* smoothness: largest ``|Δv|/δ`` and ``|Δω|/δ`` between the commands of consecutive
+  sampling instants of one run of the agent (the first one measured from rest); never
+  across a gap (skipped or blind instants, an outage) or a restart, where the robot's
+  velocity in between is not the last command's;
 * sync: first instant with ``|phase error| < δ`` -- the leader state used was predicted
   for a true time less than one period away from now.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 
@@ -38,6 +41,17 @@ def steady_rms_m(t: np.ndarray, err: np.ndarray, window_s: float) -> float | Non
     return float(np.sqrt(np.mean(sel**2))) if sel.size else None
 
 
+def _max_rate(ticks: Sequence[TickRecord], period_s: float) -> tuple[float, float]:
+    """Largest ``|Δv|/δ`` and ``|Δω|/δ`` between commands of consecutive steps."""
+    dv = dw = 0.0
+    if ticks:
+        dv, dw = abs(ticks[0].v_cmd), abs(ticks[0].w_cmd)  # from rest
+    for a, b in itertools.pairwise(ticks):
+        if b.step == a.step + 1:
+            dv, dw = max(dv, abs(b.v_cmd - a.v_cmd)), max(dw, abs(b.w_cmd - a.w_cmd))
+    return dv / period_s, dw / period_s
+
+
 def _percentile(values: Sequence[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
@@ -54,16 +68,17 @@ def robot_metrics(
     period = spec.period_s
     v = np.array([0.0] + [k.v_cmd for k in ticks])
     w = np.array([0.0] + [k.w_cmd for k in ticks])
+    dv_dt, dw_dt = _max_rate(ticks, period)
     solve = [k.solve_ms for k in ticks if k.solve_ms is not None and math.isfinite(k.solve_ms)]
     out: dict = {
         "leader": r.leader,
         "controller": r.controller,
-        "delay_mode": r.delay_mode if r.leader is not None else "none",
+        "delay_mode": r.delay_mode,  # as configured (the root's has no leader to use it on)
         "settle_time_s": None,
         "steady_rms_m": None,
         "final_error_m": None,
-        "max_abs_dv_dt": float(np.max(np.abs(np.diff(v)))) / period if v.size > 1 else 0.0,
-        "max_abs_dw_dt": float(np.max(np.abs(np.diff(w)))) / period if w.size > 1 else 0.0,
+        "max_abs_dv_dt": dv_dt,
+        "max_abs_dw_dt": dw_dt,
         "max_abs_v": float(np.max(np.abs(v))),
         "max_abs_w": float(np.max(np.abs(w))),
         "sync_time_s": None,

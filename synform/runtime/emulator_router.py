@@ -61,11 +61,13 @@ class EmulatorRouter:
         links = assembly.build_links(scn, self.seed)
         self.faults = FaultControl(links, scn)
         self.fault_commands = {"applied": 0, "refused": 0}
-        self._routes: dict[str, list[_Route]] = {}
+        # Every robot of the scenario has an entry: a leaf's tx goes nowhere, but is no
+        # unknown sender.
+        self._routes: dict[str, list[_Route]] = {rid: [] for rid in scn.robots}
         for (s, r), link in links.items():
             route = _Route(link, bus.publisher(wire.key_rx(fleet, r, s)))
-            self._routes.setdefault(s, []).append(route)
-        self.unknown_sender = 0
+            self._routes[s].append(route)
+        self.unknown_sender = 0  # tx from a robot the scenario does not have
         # No spinning before each delivery: with N robots there are ~10·N delivery instants
         # a second, and 200 µs of yielding before each would cost a fifth of a core at N=100.
         self.scheduler = DeliveryScheduler(self._deliver, spin_s=0.0)
@@ -107,6 +109,8 @@ class EmulatorRouter:
         routes = self._routes.get(key.removeprefix(f"{wire.key_prefix(self.scn.fleet)}/tx/"))
         if routes is None:
             self.unknown_sender += 1
+            if self.unknown_sender == 1 or self.unknown_sender % 1000 == 0:
+                log.warning("tx from an unknown sender on %s (%d so far)", key, self.unknown_sender)
             return
         for route in routes:
             self._transmit(route, sent_s, payload)

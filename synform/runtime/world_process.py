@@ -40,6 +40,7 @@ from synform.sim_world.recovery import fault_report
 log = logging.getLogger("synform.world")
 TELEMETRY_GRACE_S = 0.3  # after the end: the last ticks' reports are still on their way
 MAX_CHAOS_EVENTS = 100_000
+SILENT_PERIODS = 5  # a live agent without a command for this long is silent (warned, counted)
 
 
 def _pcts(values: list[float]) -> dict[str, float | None]:
@@ -89,6 +90,11 @@ class WorldProcess:
         self.emulator_stats: dict | None = None
         self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
         self._cpu_at_start_s = 0.0
+        # Misbehaviour per robot (docs/protocol.md, "What the world does with bad input").
+        self.early_commands = dict.fromkeys(scn.robots, 0)  # commands before T = 0
+        self.silent_spells = dict.fromkeys(scn.robots, 0)  # live, but no command for a while
+        self._last_cmd_s: dict[str, float] = {}  # true time of the last accepted command
+        self._silent: set[str] = set()  # robots in a silent spell now
         bus.token(wire.key_alive(fleet, "world"))
 
     def _now_locked(self) -> float:
@@ -117,9 +123,13 @@ class WorldProcess:
             return
         with self._lock:
             if self._t0 is None:
+                self.early_commands[cmd.robot] = self.early_commands.get(cmd.robot, 0) + 1
                 self.drops.drop("cmd_before_start", key)
                 return
-            reason = self.gt.command(cmd, self._now_locked())
+            now = self._now_locked()
+            reason = self.gt.command(cmd, now)
+            if reason is None:
+                self._last_cmd_s[cmd.robot] = now
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
 
@@ -189,9 +199,10 @@ class WorldProcess:
         with self._lock:
             (self._alive.add if alive else self._alive.discard)(rid)
             if self._t0 is not None:
-                self.gt.note(
-                    self._now_locked(), "robot_alive" if alive else "robot_lost", robot=rid
-                )
+                now = self._now_locked()
+                self.gt.note(now, "robot_alive" if alive else "robot_lost", robot=rid)
+                if alive:  # a restarted agent's silence counts from its return
+                    self._last_cmd_s[rid] = now
             self._check_all_alive()
         if self._t0 is not None and not alive:
             log.warning("robot %s is gone", rid)
@@ -229,6 +240,7 @@ class WorldProcess:
                 lost = [rid for rid in self.scn.robots if rid not in self._alive]
                 for rid in self.gt.brake(t, lost):
                     self.gt.note(t, "watchdog_stop", robot=rid)
+                self._check_silent(t)
                 poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
             for rid, pose in poses.items():
@@ -241,6 +253,20 @@ class WorldProcess:
         with self._lock:
             self.gt.note(self.gt.duration_s, "run_end")
             return self.gt.record()
+
+    def _check_silent(self, t: float) -> None:
+        """A live agent that has sent no command for ``SILENT_PERIODS`` periods (since T = 0
+        or its last command) starts a silent spell: one warning and one count per spell."""
+        limit = SILENT_PERIODS * self.scn.period_s
+        for rid in self.scn.robots:
+            quiet = rid in self._alive and t - self._last_cmd_s.get(rid, 0.0) > limit
+            if quiet and rid not in self._silent:
+                self._silent.add(rid)
+                self.silent_spells[rid] += 1
+                self.gt.note(t, "agent_silent", robot=rid)
+                log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
+            elif not quiet:
+                self._silent.discard(rid)
 
     def metrics(self, rec: RunRecord) -> dict:
         """The metrics JSON of ``docs/metrics.md`` (shell "up"), plus ``processes`` (name ->
@@ -285,14 +311,22 @@ class WorldProcess:
                 runtime["emulator"]["cpu_pct"] = (
                     100.0 * (em["cpu_s"] - first[1]) / (duration - first[0])
                 )
-        for rid, reports in rec.telemetry.items():
+        for rid in scn.robots:
+            reports, ticks = rec.telemetry.get(rid, []), rec.ticks.get(rid, [])
+            runtime[rid] = {
+                "commands_before_start": self.early_commands[rid],
+                "silent_spells": self.silent_spells[rid],
+                "ticks_without_report": len(ticks) - len(reports),
+            }
+            if runtime[rid]["ticks_without_report"]:
+                log.warning("robot %s: %d of %d ticks without telemetry",
+                            rid, len(ticks) - len(reports), len(ticks))  # fmt: skip
             if not reports:
                 continue
             last = reports[-1]
-            ticks = rec.ticks[rid]
             span_s = ticks[-1].t_true_s - ticks[0].t_true_s
             processes[rid] = last.pid
-            runtime[rid] = {
+            runtime[rid] |= {
                 "cpu_s": last.cpu_s,
                 "cpu_pct": 100.0 * (last.cpu_s - reports[0].cpu_s) / span_s if span_s > 0 else None,
                 "max_rss_mb": last.rss_mb,
@@ -301,7 +335,6 @@ class WorldProcess:
                 "tick_ms": _pcts([r.tick_ms for r in reports]),
                 "deadline_misses": last.deadline_misses,
                 "skipped_ticks": last.skipped_ticks,
-                "ticks_without_report": len(ticks) - len(reports),
             }
         m["processes"] = processes
         m["runtime"] = runtime
