@@ -21,7 +21,7 @@ json_option = click.option(
     "json_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Write the results here.",
+    help="Write the results here (default: not written).",
 )
 
 

@@ -45,14 +45,15 @@ metrics_json_option = click.option(
     "json_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Write the metrics JSON (docs/metrics.md) here.",
+    help="Write the metrics JSON (docs/metrics.md) here (default: not written).",
 )
 run_dir_option = click.option(
     "--out",
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Write a run folder (metrics, time series, events; docs/run_folder.md) here.",
+    help="Write a run folder (metrics, time series, events; docs/run_folder.md) here "
+    "(default: none).",
 )
 
 set_option = click.option(

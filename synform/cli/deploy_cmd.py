@@ -57,7 +57,8 @@ def compose_text(
     "secrets_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="A `synform deploy secrets` folder: each service mounts its own file and logs in.",
+    help="A `synform deploy secrets` folder: each service mounts its own file and logs in "
+    "(default: no access control).",
 )
 @config_errors
 def compose(

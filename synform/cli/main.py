@@ -19,6 +19,7 @@ COMMANDS = {  # name -> "module:attribute" of its click command
     "monitor": "synform.cli.monitor_cmd:monitor",
     "protocol": "synform.cli.protocol_cmd:protocol",
     "report": "synform.cli.report_cmd:report",
+    "scenario": "synform.cli.scenario_cmd:scenario",
     "sim": "synform.cli.sim_cmd:sim",
     "study": "synform.cli.study_cmd:study",
     "up": "synform.cli.up_cmd:up",
@@ -39,7 +40,11 @@ class LazyGroup(click.Group):
         return super().get_command(ctx, cmd_name)
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+# show_default: every subcommand's --help names its defaults.
+@click.group(
+    cls=LazyGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "show_default": True},
+)
 @click.version_option(__version__, prog_name="synform")
 def cli() -> None:
     """Decentralized formation control under delay and asynchronous clocks."""

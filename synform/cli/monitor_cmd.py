@@ -50,7 +50,8 @@ def _port(value: int | None) -> int:
     "save_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Keep a complete recording in this .rrd file (closed cleanly on SIGINT/SIGTERM).",
+    help="Keep a complete recording in this .rrd file (closed cleanly on SIGINT/SIGTERM; "
+    "default: none).",
 )
 @click.option("--web", is_flag=True, help="Serve the web viewer on 127.0.0.1 and print its URL.")
 @click.option("--spawn", is_flag=True, help="Open the native viewer (needs a display).")

@@ -47,7 +47,8 @@ secrets_option = click.option(
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
     help="Folder written by `synform deploy secrets`: log in with this process's own "
-    "credentials (the emulator: enforce the access control). docs/deployment.md.",
+    "credentials (the emulator: enforce the access control; default: none, no access "
+    "control). docs/deployment.md.",
 )
 
 

@@ -40,7 +40,7 @@ from synform.sim.simulator import simulate
     "record_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Write a Rerun recording (.rrd) of the run here (docs/monitoring.md).",
+    help="Write a Rerun recording (.rrd) of the run here (docs/monitoring.md; default: none).",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @config_errors

@@ -20,7 +20,12 @@ from synform.cli.common import (
     set_option,
 )
 from synform.runtime.fleet import FleetConfigError, FleetRun, run_fleet
-from synform.runtime.transport import DEFAULT_ENDPOINT, TransportError, check_endpoint
+from synform.runtime.transport import (
+    DEFAULT_ENDPOINT,
+    TransportError,
+    check_endpoint,
+    free_endpoint,
+)
 from synform.scenario.chaos_plan import ChaosError, load_plan
 from synform.scenario.loading import resolve_scenario
 
@@ -34,7 +39,9 @@ from synform.scenario.loading import resolve_scenario
     default=None,
     help="Seconds of true time to run (default: the scenario's duration_s).",
 )
-@click.option("--seed", type=int, default=None, help="Seed of the link models.")
+@click.option(
+    "--seed", type=int, default=None, help="Seed of the link models (default: the scenario's)."
+)
 @set_option
 @metrics_json_option
 @click.option(
@@ -42,14 +49,14 @@ from synform.scenario.loading import resolve_scenario
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Write a run folder here (with every process's log in logs/).",
+    help="Write a run folder here (with every process's log in logs/; default: none).",
 )
 @click.option(
     "--listen",
     "endpoint",
-    default=DEFAULT_ENDPOINT,
-    show_default=True,
-    help="The emulator router's endpoint (loopback by default).",
+    default=None,
+    help="The emulator router's endpoint (default: a free loopback port, printed; e.g. "
+    f"{DEFAULT_ENDPOINT}).",
 )
 @click.option(
     "--start-timeout",
@@ -72,7 +79,8 @@ from synform.scenario.loading import resolve_scenario
     "record_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Keep a complete Rerun recording here (with --monitor and --out: OUT/run.rrd).",
+    help="Keep a complete Rerun recording here (default: none; with --monitor and --out: "
+    "OUT/run.rrd).",
 )
 @click.option(
     "--secure",
@@ -85,14 +93,16 @@ from synform.scenario.loading import resolve_scenario
     "secrets_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Like --secure, with the credentials of this `synform deploy secrets` folder.",
+    help="Like --secure, with the credentials of this `synform deploy secrets` folder "
+    "(default: none).",
 )
 @click.option(
     "--chaos",
     "chaos_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="A chaos plan (TOML): process kills and restarts, clock steps, garbage floods "
+    help="A chaos plan (TOML; default: none): process kills and restarts, clock steps, "
+    "garbage floods "
     "during the run (docs/reliability.md).",
 )
 @config_errors
@@ -103,7 +113,7 @@ def up(
     overrides: tuple[str, ...],
     json_path: Path | None,
     out_dir: Path | None,
-    endpoint: str,
+    endpoint: str | None,
     start_timeout_s: float,
     quiet: bool,
     monitor: bool,
@@ -126,6 +136,9 @@ def up(
             plan = load_plan(chaos_path, scn)
         except ChaosError as exc:
             fail(f"--chaos: {exc}")
+    if endpoint is None:  # two runs on one machine never clash
+        endpoint = free_endpoint()
+        err_console.print(f"router endpoint: {endpoint}", highlight=False)
     try:
         check_endpoint(endpoint)
     except TransportError as exc:

@@ -20,6 +20,7 @@ from synform.observe.summary import summary_table
 from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.world_process import WorldProcess
+from synform.scenario.loading import scenario_from_dict
 
 
 @click.command("world")
@@ -29,6 +30,13 @@ from synform.runtime.world_process import WorldProcess
 @secrets_option
 @metrics_json_option
 @run_dir_option
+@click.option(
+    "--duration",
+    "duration_s",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Seconds of true time to run (default: the served scenario's duration_s).",
+)
 @click.option(
     "--await",
     "awaited",
@@ -46,6 +54,7 @@ def world(
     json_path: Path | None,
     out_dir: Path | None,
     awaited: tuple[str, ...],
+    duration_s: float | None,
 ) -> None:
     """Own true time for the scenario the emulator serves: start when every robot is alive,
     stop after its duration_s, print the summary and write the metrics."""
@@ -58,6 +67,8 @@ def world(
     if joined is None:
         return  # stopped before the fleet was reached
     bus, scn, emulator_pid = joined
+    if duration_s is not None:  # validated again: fault windows must fit the new length
+        scn = scenario_from_dict({**scn.model_dump(mode="json"), "duration_s": duration_s})
     with bus:
         proc = WorldProcess(bus, scn, emulator_pid, awaited)
         rec = proc.run(stop)

@@ -1,0 +1,28 @@
+"""``synform scenario show`` prints the scenario exactly as the emulator serves it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+from synform.scenario.loading import load_scenario, resolve_scenario
+from tests.runtime_procs import synform
+
+
+def test_show_prints_the_served_body_with_overrides() -> None:
+    out = subprocess.run(
+        synform("scenario", "show", "paper_4_1_line", "--set", "robots.f1.rho_m=2.5"),
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    shown = json.loads(out.stdout)
+    want = load_scenario(resolve_scenario("paper_4_1_line"), ["robots.f1.rho_m=2.5"])
+    assert shown == want.model_dump(mode="json")
+    assert shown["robots"]["f1"]["rho_m"] == 2.5
+
+
+def test_show_refuses_a_bad_override_in_one_line() -> None:
+    out = subprocess.run(
+        synform("scenario", "show", "default", "--set", "robots.f1.rho_m=-1"),
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert out.returncode == 2 and "rho_m" in out.stderr and len(out.stderr.splitlines()) == 1
