@@ -1,0 +1,56 @@
+"""Key lists the docs declare (machine-readable blocks) and the keys data actually carries,
+for the tests that keep docs/scenario.md and docs/metrics.md complete in both directions.
+
+A doc declares its keys in a fenced block opened with ```keys: one dotted path a line,
+``<...>`` for a map's free keys (robot ids, link names, counters) and ``[]`` for a list's
+items; text after two spaces is a comment. Add a key to the block when you add it to the
+data, and the tests pass again.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
+def declared(doc: str, block: str = "keys") -> dict[str, str]:
+    """path -> comment, from every ```<block> fenced block of docs/<doc>."""
+    text = (DOCS / doc).read_text()
+    out = {}
+    for body in re.findall(rf"^```{block}\n(.*?)^```", text, re.M | re.S):
+        for line in body.splitlines():
+            path, _, note = line.strip().partition("  ")
+            if path:
+                out[path] = note.strip()
+    return out
+
+
+def data_paths(obj: Any, free: set[str], prefix: str = "") -> set[str]:
+    """Every dotted path in ``obj``; a map whose path is in ``free`` has free keys (``<*>``)."""
+    out: set[str] = set()
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            seg = "<*>" if prefix in free else str(k)
+            p = f"{prefix}.{seg}" if prefix else seg
+            out.add(p)
+            out |= data_paths(v, free, p)
+    elif isinstance(obj, list):
+        for v in obj:
+            p = f"{prefix}.[]"
+            out |= data_paths(v, free, p) | ({p} if isinstance(v, dict | list) else set())
+    return out
+
+
+def normalise(paths: set[str] | dict[str, str]) -> set[str]:
+    """Any ``<name>`` placeholder becomes ``<*>``."""
+    return {re.sub(r"<[^>]*>", "<*>", p) for p in paths}
+
+
+def free_maps(paths: set[str]) -> set[str]:
+    """The map paths whose children are placeholders."""
+    return {p.rsplit(".", 1)[0] for p in paths if p.endswith("<*>") and "." in p} | (
+        {""} if "<*>" in paths else set()
+    )
