@@ -28,25 +28,41 @@ def declared(doc: str, block: str = "keys") -> dict[str, str]:
     return out
 
 
-def data_paths(obj: Any, free: set[str], prefix: str = "") -> set[str]:
-    """Every dotted path in ``obj``; a map whose path is in ``free`` has free keys (``<*>``)."""
+def data_paths(
+    obj: Any, free: set[str], named: set[str] = frozenset(), prefix: str = ""
+) -> set[str]:
+    """Every dotted path in ``obj``. A map whose path is in ``free`` has free keys, written
+    ``<*>``, except those whose path is in ``named`` (``runtime.world`` beside
+    ``runtime.<process>``): a path takes the named form where the docs have one."""
     out: set[str] = set()
     if isinstance(obj, dict):
         for k, v in obj.items():
-            seg = "<*>" if prefix in free else str(k)
-            p = f"{prefix}.{seg}" if prefix else seg
+            p = f"{prefix}.{k}" if prefix else str(k)
+            if prefix in free and p not in named:
+                p = f"{prefix}.<*>"
             out.add(p)
-            out |= data_paths(v, free, p)
+            out |= data_paths(v, free, named, p)
     elif isinstance(obj, list):
-        for v in obj:
-            p = f"{prefix}.[]"
-            out |= data_paths(v, free, p) | ({p} if isinstance(v, dict | list) else set())
+        p = f"{prefix}.[]"
+        for v in obj:  # a list of scalars has no keys below it
+            if isinstance(v, dict | list):
+                out.add(p)
+                out |= data_paths(v, free, named, p)
     return out
 
 
 def normalise(paths: set[str] | dict[str, str]) -> set[str]:
     """Any ``<name>`` placeholder becomes ``<*>``."""
     return {re.sub(r"<[^>]*>", "<*>", p) for p in paths}
+
+
+def prefixes(paths: set[str] | dict[str, str]) -> set[str]:
+    """Every path and every leading part of one."""
+    out = set()
+    for p in paths:
+        parts = p.split(".")
+        out |= {".".join(parts[: i + 1]) for i in range(len(parts))}
+    return out
 
 
 def free_maps(paths: set[str]) -> set[str]:

@@ -29,6 +29,7 @@ from synform.runtime.transport import free_endpoint
 from tests.conformance.monitor import Monitor
 from tests.conformance.wire_min import key, pack, session, unpack
 from tests.runtime_procs import Lines, synform
+from tests.test_doc_keys import check_metrics_keys
 
 SCENARIO = """
 name = "conformance"
@@ -131,6 +132,7 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
     log = world_log.finish()
 
     m = json.loads((out / "metrics.json").read_text())
+    check_metrics_keys(m, "up")  # docs/metrics.md lists exactly what an up run emits
     f1 = m["robots"]["f1"]
     # The stand-in settles and stays settled; it reported every tick.
     assert f1["settle_time_s"] is not None and f1["settle_time_s"] <= 8.0, f1

@@ -1,0 +1,111 @@
+"""docs/scenario.md and docs/metrics.md list every key the data can carry, and nothing else.
+
+The lists are the ```keys blocks of the docs (tests/doc_keys.py); scenario keys are
+checked against the scenario model's JSON Schema (what the served scenario can carry) and
+the bundled scenarios as served; metrics keys against real runs of the sim shell here and
+of the distributed shell in tests/test_conformance.py.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from typing import Any
+
+from synform.scenario.loading import bundled_scenarios, load_scenario
+from synform.wire.schemas import load_schema
+from tests.doc_keys import data_paths, declared, free_maps, normalise, prefixes
+from tests.runtime_procs import synform
+
+
+def _schema_paths(schema: dict[str, Any]) -> tuple[set[str], set[str]]:
+    """(every path the schema names, the paths of objects that take any key)."""
+    defs = schema.get("$defs", {})
+    paths: set[str] = set()
+    open_: set[str] = set()
+
+    def walk(s: dict[str, Any], prefix: str, seen: tuple[str, ...]) -> None:
+        if "$ref" in s:
+            name = s["$ref"].rsplit("/", 1)[-1]
+            if name not in seen:
+                walk(defs[name], prefix, (*seen, name))
+            return
+        for sub in (*s.get("anyOf", ()), *s.get("oneOf", ()), *s.get("allOf", ())):
+            walk(sub, prefix, seen)
+        for k, sub in s.get("properties", {}).items():
+            p = f"{prefix}.{k}" if prefix else k
+            paths.add(p)
+            walk(sub, p, seen)
+        extra = s.get("additionalProperties")
+        if extra is True:
+            open_.add(prefix)
+        elif isinstance(extra, dict):
+            paths.add(f"{prefix}.<*>")
+            walk(extra, f"{prefix}.<*>", seen)
+        if isinstance(s.get("items"), dict):
+            walk(s["items"], f"{prefix}.[]", seen)
+
+    walk(schema, "", ())
+    return paths, open_
+
+
+def test_scenario_md_lists_every_key_the_served_scenario_can_carry() -> None:
+    docs = normalise(declared("scenario.md"))
+    model, open_ = _schema_paths(load_schema("scenario_body"))
+    assert not model - docs, f"scenario keys missing from docs/scenario.md: {sorted(model - docs)}"
+    beyond = {p for p in docs - model if not any(p.startswith(f"{o}.") for o in open_)}
+    assert not beyond, f"docs/scenario.md lists keys the scenario cannot carry: {sorted(beyond)}"
+    free = free_maps(docs)
+    for name, path in bundled_scenarios().items():
+        served = {
+            _open_key(p, open_)
+            for p in data_paths(load_scenario(path).model_dump(mode="json"), free)
+        }
+        assert served - {None} <= docs, f"{name}: keys not in docs/scenario.md: {served - docs}"
+
+
+def _open_key(path: str, open_: set[str]) -> str | None:
+    """An open object's own key as documented (``<*>`` unless named); deeper: None (its
+    value is a per-link field, documented with the network table)."""
+    for o in open_:
+        if path.startswith(f"{o}."):
+            key, *deeper = path[len(o) + 1 :].split(".")
+            if deeper:
+                return None
+            named = {"match", "at_s", "for_s"}
+            return path if key in named else f"{o}.<*>"
+    return path
+
+
+def metrics_keys(shell: str) -> tuple[set[str], set[str]]:
+    """(every documented metrics path, those every run of ``shell`` must emit)."""
+    docs = declared("metrics.md")
+    allowed = prefixes(normalise(docs))
+    must = normalise({p for p, note in docs.items() if _required_in(note, shell)})
+    return allowed, must
+
+
+def _required_in(note: str, shell: str) -> bool:
+    """A key's comment says when it appears: ``[up]``, ``[sim]``, ``[when …]`` (not always)."""
+    if note.startswith("[when"):
+        return False
+    if note.startswith("[up]"):
+        return shell == "up"
+    return not note.startswith("[chaos]")
+
+
+def check_metrics_keys(metrics: dict, shell: str) -> None:
+    allowed, must = metrics_keys(shell)
+    named = {p for p in prefixes(declared("metrics.md")) if "<" not in p}
+    emitted = data_paths(metrics, free_maps(allowed), named)
+    assert emitted <= allowed, f"metrics keys missing from docs/metrics.md: {emitted - allowed}"
+    assert must <= emitted, f"documented metrics keys a {shell} run did not emit: {must - emitted}"
+
+
+def test_metrics_md_lists_every_key_a_sim_run_emits(tmp_path) -> None:
+    out = tmp_path / "m.json"
+    subprocess.run(
+        synform("sim", "paper_4_2", "--duration", "12", "--json", str(out), "--quiet"),
+        check=True, capture_output=True,
+    )  # fmt: skip
+    check_metrics_keys(json.loads(out.read_text()), "sim")
