@@ -123,7 +123,8 @@ class WorldProcess:
             return
         with self._lock:
             if self._t0 is None:
-                self.early_commands[cmd.robot] = self.early_commands.get(cmd.robot, 0) + 1
+                if cmd.robot in self.early_commands:  # an unknown id grows nothing
+                    self.early_commands[cmd.robot] += 1
                 self.drops.drop("cmd_before_start", key)
                 return
             now = self._now_locked()
