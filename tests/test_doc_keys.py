@@ -61,7 +61,8 @@ def test_scenario_md_lists_every_key_the_served_scenario_can_carry() -> None:
             _open_key(p, open_)
             for p in data_paths(load_scenario(path).model_dump(mode="json"), free)
         }
-        assert served - {None} <= docs, f"{name}: keys not in docs/scenario.md: {served - docs}"
+        missing = served - {None} - prefixes(docs)
+        assert not missing, f"{name}: keys not in docs/scenario.md: {missing}"
 
 
 def _open_key(path: str, open_: set[str]) -> str | None:
