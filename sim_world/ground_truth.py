@@ -130,7 +130,7 @@ class GroundTruth:
             return "stale"  # reordered or repeated: a command never goes back in time
         self.advance(t_s)
         pose = self.world.pose_at(rid, t_s)
-        self.world.apply(rid, t_s, (cmd.v_mps, cmd.w_radps))
+        self.world.apply(rid, t_s, self.spec.robots[rid].actuate((cmd.v_mps, cmd.w_radps)))
         if last is None or last[0] != cmd.epoch:
             self._epochs[rid].append((cmd.epoch, t_s))
         self._last[rid] = (cmd.epoch, cmd.step)

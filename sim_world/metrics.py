@@ -100,6 +100,10 @@ def robot_metrics(
         "deadline_misses": int(deadline_misses),
         "ticks": len(ticks),
         "brake_ticks": sum(1 for k in ticks if k.action == "brake"),
+        # Commands its saturating motors clipped (0 with ideal actuators).
+        "saturated_ticks": sum(
+            1 for k in ticks if r.actuate((k.v_cmd, k.w_cmd)) != (k.v_cmd, k.w_cmd)
+        ),
         "counters": {k: int(n) for k, n in sorted(counters.items())},
     }
     if r.leader is not None and rid in samples.formation_error_m:

@@ -20,6 +20,14 @@ class RobotSpec:
     delay_mode: str = "none"
     radius_m: float = 0.2  # the robot's footprint, a disc
     sensing_range_m: float = 4.0  # its range sensor sees objects whose surface is nearer
+    limits: tuple[float, float] | None = None  # saturating motors: (|v| max, |ω| max); None: ideal
+
+    def actuate(self, command: tuple[float, float]) -> tuple[float, float]:
+        """The velocity its motors produce for ``command``: clipped at ``limits``, if any."""
+        if self.limits is None:
+            return command
+        (v, w), (v_max, w_max) = command, self.limits
+        return max(-v_max, min(v_max, v)), max(-w_max, min(w_max, w))
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,11 @@ def run_spec(scn: Scenario, duration_s: float | None = None) -> RunSpec:
             delay_mode=r.delay_mode,
             radius_m=r.radius_m,
             sensing_range_m=r.sensing_range_m,
+            limits=(
+                (scn.controller.v_max_mps, scn.controller.w_max_radps)
+                if r.actuator == "saturate"
+                else None
+            ),
         )
     return RunSpec(
         name=scn.name,

@@ -56,6 +56,9 @@ class RobotCfg(_Strict):
     clock: ClockCfg = ClockCfg()
     radius_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.2  # footprint disc
     sensing_range_m: Annotated[float, Field(ge=0.0, le=1000.0)] = 4.0  # surface to surface
+    # "ideal": the world applies any command as sent (the paper); "saturate": its motors
+    # clip a command to the controller's v_max_mps / w_max_radps, and the world counts it.
+    actuator: Literal["ideal", "saturate"] = "ideal"
 
     @property
     def phi_rad(self) -> float:

@@ -123,7 +123,7 @@ def simulate(
             sensed = sense(spec, world, rid, t)
             res = rb.agent.tick(step, rb.clock.local(t), pose, rb.inbox, sensed)
             rb.inbox = []
-            world.apply(rid, t, res.command)
+            world.apply(rid, t, spec.robots[rid].actuate(res.command))
             est = res.estimate
             phase = None
             if est is not None and est.seq is not None:
