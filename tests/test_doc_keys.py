@@ -3,7 +3,7 @@
 The lists are the ```keys blocks of the docs (tests/doc_keys.py); scenario keys are
 checked against the scenario model's JSON Schema (what the served scenario can carry) and
 the bundled scenarios as served; metrics keys against real runs of the sim shell here and
-of the distributed shell in tests/test_conformance.py.
+of the distributed shell in tests/test_runtime_conformance.py.
 """
 
 from __future__ import annotations
