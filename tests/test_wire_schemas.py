@@ -20,6 +20,7 @@ from jsonschema import Draft202012Validator
 
 from synform import assembly, wire
 from synform.assembly.fault_control import FaultControl
+from synform.messages import PoseMsg, Sensed
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 from synform.scenario.schema import Scenario
@@ -71,6 +72,11 @@ CASES: list[tuple[str, Callable[[bytes], object], list[bytes]]] = [
         )
     ],
     ("emulator_stats", wire.decode_emulator_stats, [_emulator_stats()]),
+    (
+        "pose",
+        wire.decode_pose,
+        [wire.encode_pose(PoseMsg("f1", 1.0, 2.0, 0.5, 3.0, (Sensed(4.0, 5.0, 0.3, 0.1, 0.0),)))],
+    ),
     ("scenario", _decode_scenario, [_scenario_payload()]),
     ("fault_command", wire.decode_fault_command, [wire.encode_fault_command("show f1")]),
     ("fault_reply", wire.decode_fault_reply, _fault_replies()),
