@@ -5,7 +5,10 @@ has declared itself alive (the run starts then; before it, pose queries get no r
 agents hold still). Commands (``world/cmd/<robot>``) take effect when they arrive, under
 zero-order hold (``sim_world.world.World``). Poses are computed at the instant a query
 arrives (``world/pose/<robot>``: the pose an agent gets is as old as the reply's trip back)
-and published every period from T = 0 on (the first publication starts the agents). At
+and published every period from T = 0 on (the first publication starts the agents). A
+command that names its sender's next sampling instant (``next_in_s``) is answered on
+``world/pose_next/<robot>`` with the pose there under that command (``pose_ahead``), so an
+agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead"). At
 ``duration_s`` the run's record becomes the same metrics and run folder as ``synform sim``'s.
 
 All state sits in one :class:`~sim_world.ground_truth.GroundTruth` behind one lock, and
@@ -42,6 +45,7 @@ log = logging.getLogger("synform.world")
 TELEMETRY_GRACE_S = 0.3  # after the end: the last ticks' reports are still on their way
 MAX_CHAOS_EVENTS = 100_000
 SILENT_PERIODS = 5  # a live agent without a command for this long is silent (warned, counted)
+TELEMETRY_RING_PERIODS = 8  # reports kept between two drains (one period apart)
 
 
 def _pcts(values: list[float]) -> dict[str, float | None]:
@@ -78,9 +82,14 @@ class WorldProcess:
             rid: bus.publisher(wire.key_pose(fleet, rid), express=False, droppable=True)
             for rid in scn.robots
         }
+        self._next_pubs = {rid: bus.publisher(wire.key_pose_next(fleet, rid)) for rid in scn.robots}
         bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
-        bus.subscribe(wire.key_telemetry(fleet, "*"), self._on_telemetry)
+        # Drained once a period by the run loop: a report's arrival time does not matter,
+        # and no thread wakes per report. Room for TELEMETRY_RING_PERIODS periods of reports.
+        self._telemetry = bus.inbox(
+            wire.key_telemetry(fleet, "*"), TELEMETRY_RING_PERIODS * len(scn.robots)
+        )
         bus.watch_alive(wire.key_alive(fleet, "agent/*"), self._on_alive)
         for name in awaited:
             bus.watch_alive(wire.key_alive(fleet, name), self._on_awaited)
@@ -124,30 +133,43 @@ class WorldProcess:
         )
         if cmd is None:
             return
+        ahead = None
         with self._lock:
             if self._t0 is None:
                 if cmd.robot in self.early_commands:  # an unknown id grows nothing
                     self.early_commands[cmd.robot] += 1
                 self.drops.drop("cmd_before_start", key)
                 return
-            now = self._now_locked()
-            reason = self.gt.command(cmd, now)
+            t = self._now_locked()
+            reason = self.gt.command(cmd, t)
             if reason is None:
-                self._last_cmd_s[cmd.robot] = now
+                self._last_cmd_s[cmd.robot] = t
+            if reason is None and cmd.next_in_s is not None:
+                t_next = t + cmd.next_in_s
+                # The scan of that instant too: obstacles are exact, other robots are where
+                # their held commands take them (a command sent before then moves them less
+                # than one period's worth).
+                sensed = sense(self.gt.spec, self.gt.world, cmd.robot, t_next)
+                pose_next = self.gt.pose_ahead(cmd.robot, t_next)
+                ahead = PoseMsg(cmd.robot, *pose_next, t_next, sensed, step=cmd.step + 1)
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
+        elif ahead is not None:
+            self._next_pubs[cmd.robot].put(wire.encode_pose(ahead))
 
-    def _on_telemetry(self, key: str, payload: bytes) -> None:
-        tel = self.drops.decoded(
-            key, payload, wire.decode_telemetry, lambda t: t.robot,
-            "telemetry_malformed", "telemetry_wrong_robot",
-        )  # fmt: skip
-        if tel is None:
-            return
-        with self._lock:
-            reason = self.gt.telemetry(tel)
-        if reason is not None:
-            self.drops.drop(f"telemetry_{reason}", key)
+    def _take_telemetry(self) -> None:
+        """Attach every report received since the last call to its tick."""
+        for key, payload in self._telemetry.drain():
+            tel = self.drops.decoded(
+                key, payload, wire.decode_telemetry, lambda t: t.robot,
+                "telemetry_malformed", "telemetry_wrong_robot",
+            )  # fmt: skip
+            if tel is None:
+                continue
+            with self._lock:
+                reason = self.gt.telemetry(tel)
+            if reason is not None:
+                self.drops.drop(f"telemetry_{reason}", key)
 
     def _on_emulator_stats(self, key: str, payload: bytes) -> None:
         try:
@@ -249,11 +271,13 @@ class WorldProcess:
                 ended = self.gt.ended
             for rid, pose in poses.items():
                 self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
+            self._take_telemetry()
             if ended:
                 break
         if stop.is_set():
             return None
         time.sleep(TELEMETRY_GRACE_S)
+        self._take_telemetry()
         with self._lock:
             self.gt.note(self.gt.duration_s, "run_end")
             return self.gt.record()
