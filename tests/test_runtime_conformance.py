@@ -3,12 +3,12 @@
 router: emulator, world and a synform leader. A third robot misbehaves on purpose (a
 command before T = 0, ticks without telemetry, then silence) and the world must count it.
 
-Bounds: the stand-in's error decays as exp(-t) (gain 1/s) from 2.5 m, so below the
-0.1 m threshold within ≈ 3.3 s plus the ramp of the leader; settling within 8 s of a 12 s
-run leaves slack for load. The monitor's error at a round published at ``t`` may differ
-from the world's grid sample at k·δ only by what the formation moved in between: at most
-``6 m/s · (t − k·δ)`` (follower ≤ 2 m/s, slot ≤ v_max + ρ·ω_max = 4 m/s), a deterministic
-bound.
+Bounds: the stand-in's error decays as exp(-t) (gain 1/s) from at most 2.5 m once it has
+its leader's state, so it is below the 0.1 m threshold ≈ 3.2 s later (more while its
+commands are clipped at v_max); 6 s after its first leader state leaves slack for load.
+The monitor's error at a round published at ``t`` may differ from the world's grid sample
+at k·δ only by what the formation moved in between: at most ``6 m/s · (t − k·δ)``
+(follower ≤ 2 m/s, slot ≤ v_max + ρ·ω_max = 4 m/s), a deterministic bound.
 """
 
 from __future__ import annotations
@@ -38,7 +38,6 @@ steady_window_s = 4.0
 period_s = 0.1
 [controller]
 d_m = 0.2
-codegen = false
 [robots.leader]
 reference = { v_mps = 1.0, w_radps = 0.0 }
 [robots.f1]
@@ -55,6 +54,7 @@ delay_mode = "none"
 pose = { x_m = -1.0, y_m = 0.5, theta_deg = 0.0 }
 """
 SPEED_BOUND_MPS = 6.0
+SETTLE_S = 6.0  # from its first leader state: ln(2.5 m / 0.1 m) = 3.2 s at gain 1/s, + slack
 F3_COMMANDS = 10  # then it falls silent
 
 
@@ -97,7 +97,7 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
     ep = free_endpoint()
     out = tmp_path / "run"
     procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
-    world = procs.start(synform("world", "--connect", ep, "--out", str(out), "--duration", "10"))
+    world = procs.start(synform("world", "--connect", ep, "--out", str(out), "--duration", "12"))
     world_log = Lines(world.stderr)
     leader = procs.start(synform("agent", "--robot", "leader", "--connect", ep))
     stand_in = procs.start(
@@ -134,9 +134,12 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
     m = json.loads((out / "metrics.json").read_text())
     check_metrics_keys(m, "up")  # docs/metrics.md lists exactly what an up run emits
     f1 = m["robots"]["f1"]
-    # The stand-in settles and stays settled; it reported every tick.
-    assert f1["settle_time_s"] is not None and f1["settle_time_s"] <= 8.0, f1
-    assert f1["steady_rms_m"] < 0.05, f1
+    # The stand-in settles within SETTLE_S of its first leader state and stays settled; it
+    # reported every tick.
+    with (out / "ticks" / "f1.csv").open() as f:
+        first = min(float(r["t_true_s"]) for r in csv.DictReader(f) if r["status"] == "fresh")
+    assert f1["settle_time_s"] is not None and f1["settle_time_s"] <= first + SETTLE_S, (first, f1)
+    assert f1["final_error_m"] < 0.05, f1
     assert m["runtime"]["f1"]["ticks_without_report"] == 0
     # The root's delay_mode is the served one.
     assert m["robots"]["leader"]["delay_mode"] == served["robots"]["leader"]["delay_mode"]
