@@ -44,16 +44,21 @@ def config_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+def _none_default(help: str) -> str:
+    """``--help`` names every default: an optional path's is "none" unless it says one."""
+    return help if "default" in help.lower() else f"{help} (default: none)"
+
+
 def file_option(flag: str, dest: str, help: str) -> Callable[[Any], Any]:
     """An optional option naming a file (``None`` when not given)."""
     kind = click.Path(dir_okay=False, path_type=Path)
-    return click.option(flag, dest, type=kind, default=None, help=help)
+    return click.option(flag, dest, type=kind, default=None, help=_none_default(help))
 
 
 def folder_option(flag: str, dest: str, help: str) -> Callable[[Any], Any]:
     """An optional option naming a folder (``None`` when not given)."""
     kind = click.Path(file_okay=False, path_type=Path)
-    return click.option(flag, dest, type=kind, default=None, help=help)
+    return click.option(flag, dest, type=kind, default=None, help=_none_default(help))
 
 
 metrics_json_option = file_option(

@@ -44,7 +44,8 @@ secrets_option = folder_option(
     "--secrets",
     "secrets_dir",
     "Folder written by `synform deploy secrets`: log in with this process's own "
-    "credentials (the emulator: enforce the access control). docs/deployment.md.",
+    "credentials (the emulator: enforce the access control; default: none, no access "
+    "control). docs/deployment.md.",
 )
 
 

@@ -22,7 +22,12 @@ from synform.cli.common import (
     set_option,
 )
 from synform.runtime.fleet import FleetConfigError, FleetRun, run_fleet
-from synform.runtime.transport import DEFAULT_ENDPOINT, TransportError, check_endpoint
+from synform.runtime.transport import (
+    DEFAULT_ENDPOINT,
+    TransportError,
+    check_endpoint,
+    free_endpoint,
+)
 from synform.scenario.chaos_plan import ChaosError, load_plan
 from synform.scenario.loading import resolve_scenario
 
@@ -36,7 +41,9 @@ from synform.scenario.loading import resolve_scenario
     default=None,
     help="Seconds of true time to run (default: the scenario's duration_s).",
 )
-@click.option("--seed", type=int, default=None, help="Seed of the link models.")
+@click.option(
+    "--seed", type=int, default=None, help="Seed of the link models (default: the scenario's)."
+)
 @set_option
 @metrics_json_option
 @folder_option(
@@ -47,9 +54,9 @@ from synform.scenario.loading import resolve_scenario
 @click.option(
     "--listen",
     "endpoint",
-    default=DEFAULT_ENDPOINT,
-    show_default=True,
-    help="The emulator router's endpoint (loopback by default).",
+    default=None,
+    help="The emulator router's endpoint (default: a free loopback port, printed; e.g. "
+    f"{DEFAULT_ENDPOINT}).",
 )
 @click.option(
     "--start-timeout",
@@ -97,7 +104,7 @@ def up(
     overrides: tuple[str, ...],
     json_path: Path | None,
     out_dir: Path | None,
-    endpoint: str,
+    endpoint: str | None,
     start_timeout_s: float,
     quiet: bool,
     monitor: bool,
@@ -120,6 +127,9 @@ def up(
             plan = load_plan(chaos_path, scn)
         except ChaosError as exc:
             fail(f"--chaos: {exc}")
+    if endpoint is None:  # two runs on one machine never clash
+        endpoint = free_endpoint()
+        err_console.print(f"router endpoint: {endpoint}", highlight=False)
     try:
         check_endpoint(endpoint)
     except TransportError as exc:

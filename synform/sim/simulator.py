@@ -134,7 +134,7 @@ def simulate(
             sensed = sense(spec, world, rid, t)
             it = rb.loop.instant(step, rb.clock.local(t), pose, sensed)
             assert it.command is not None and it.message is not None  # a pose: a core tick
-            world.apply(rid, t, it.command)
+            world.apply(rid, t, spec.robots[rid].actuate(it.command))
             est = it.estimate
             phase = None
             if est is not None and est.seq is not None:
