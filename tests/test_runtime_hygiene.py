@@ -61,7 +61,8 @@ def test_a_child_killed_after_the_run_finished_is_a_warning(procs, tmp_path: Pat
     metrics = tmp_path / "m.json"
     up, err, pids = _start_up(procs, "--json", str(metrics), duration_s=3.0)
     os.kill(pids["f3"], signal.SIGSTOP)  # deaf to SIGTERM: only SIGKILL ends it
-    assert up.wait(timeout=60) == 0
+    # A frozen agent holds the run up until the router drops its session (Zenoh's lease).
+    assert up.wait(timeout=3 * UP_S) == 0
     text = err.finish()
     assert f"warning: f3 (pid {pids['f3']}) needed SIGKILL" in text, text
     assert "the run had finished, its metrics are complete" in text
