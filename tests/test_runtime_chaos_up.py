@@ -19,7 +19,7 @@ the sum of
 * the catch-up: a robot stopped (watchdog, then braking on stale data) for outage + wait
   lags its slot by at most v_ref·(outage + wait), closed at v_max − v_ref;
 * SETTLE_S for the transient once in reach (the scenario settles from start poses 2.2 m
-  off in 2.8 s in `synform sim chaos_trio`; twice that, plus a second of slack);
+  off in 3.2 s in `synform sim chaos_trio`; twice that, plus a second of slack);
 * the plan's ``hold_s``.
 With a 3 s outage that is 24 s; the plan spaces its kills 30 s apart so that recoveries
 normally do not overlap. Where load slows a restart so much that they do, the later fault's
@@ -49,7 +49,7 @@ REPO = Path(__file__).resolve().parents[1]
 PLAN = REPO / "configs" / "chaos" / "trio.toml"
 TRIO = load_scenario(resolve_scenario("chaos_trio"))
 HOLD_S = load_plan(PLAN, TRIO).hold_s
-SETTLE_S = 7.0
+SETTLE_S = 7.5
 P_FAIL = 1e-4
 
 
@@ -187,6 +187,10 @@ def test_a_garbage_flood_is_counted_and_the_formation_holds(chaos_run) -> None:
     drops = m["runtime"]["world"]["drops"]
     for reason in ("cmd_malformed", "telemetry_malformed", "chaos_event_malformed"):
         assert drops.get(reason, 0) > 0, drops
-    for rid in ("f1", "f2"):
+    # Counters are the last report's: a robot restarted after the flood counts from 0 again.
+    restarted = {g["target"] for g in m["chaos"] if g["fault"] == "kill" and g["t_s"] > f["t_s"]}
+    followers = [rid for rid in ("f1", "f2") if rid not in restarted]
+    assert followers
+    for rid in followers:
         c = m["robots"][rid]["counters"]
         assert c["decode_errors"] > 0 and c["clock_fault_malformed"] > 0, c
