@@ -82,7 +82,11 @@ class WorldProcess:
             rid: bus.publisher(wire.key_pose(fleet, rid), express=False, droppable=True)
             for rid in scn.robots
         }
-        self._next_pubs = {rid: bus.publisher(wire.key_pose_next(fleet, rid)) for rid in scn.robots}
+        # Droppable: sent from the command callback, which must never block on a congested
+        # router (the agent then waits out its pose timeout, a counted ``pose_timeouts``).
+        self._next_pubs = {
+            rid: bus.publisher(wire.key_pose_next(fleet, rid), droppable=True) for rid in scn.robots
+        }
         bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
         # Drained once a period by the run loop: a report's arrival time does not matter,
@@ -154,8 +158,10 @@ class WorldProcess:
                 ahead = PoseMsg(cmd.robot, *pose_next, t_next, sensed, step=cmd.step + 1)
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
-        elif ahead is not None:
-            self._next_pubs[cmd.robot].put(wire.encode_pose(ahead))
+        elif ahead is not None and not self._next_pubs[cmd.robot].put_unless_closed(
+            wire.encode_pose(ahead)
+        ):
+            self.drops.drop("pose_next_after_close", key)
 
     def _take_telemetry(self) -> None:
         """Attach every report received since the last call to its tick."""
