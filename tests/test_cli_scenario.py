@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 
+from runtime_procs import synform
+
 from synform.scenario.loading import load_scenario, resolve_scenario
-from tests.runtime_procs import synform
 
 
 def test_show_prints_the_served_body_with_overrides() -> None:

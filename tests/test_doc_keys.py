@@ -12,10 +12,11 @@ import json
 import subprocess
 from typing import Any
 
+from doc_keys import data_paths, declared, free_maps, normalise, prefixes
+from runtime_procs import synform
+
 from synform.scenario.loading import bundled_scenarios, load_scenario
 from synform.wire.schemas import load_schema
-from tests.doc_keys import data_paths, declared, free_maps, normalise, prefixes
-from tests.runtime_procs import synform
 
 
 def _schema_paths(schema: dict[str, Any]) -> tuple[set[str], set[str]]:

@@ -24,12 +24,12 @@ from pathlib import Path
 
 import msgpack
 import pytest
+from conformance.monitor import Monitor
+from conformance.wire_min import key, pack, session, unpack
+from runtime_procs import Lines, synform
+from test_doc_keys import check_metrics_keys
 
 from synform.runtime.transport import free_endpoint
-from tests.conformance.monitor import Monitor
-from tests.conformance.wire_min import key, pack, session, unpack
-from tests.runtime_procs import Lines, synform
-from tests.test_doc_keys import check_metrics_keys
 
 SCENARIO = """
 name = "conformance"
@@ -101,8 +101,8 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
     world_log = Lines(world.stderr)
     leader = procs.start(synform("agent", "--robot", "leader", "--connect", ep))
     stand_in = procs.start(
-        [sys.executable, "-m", "tests.conformance.agent", "--connect", ep, "--robot", "f1"],
-        cwd=Path(__file__).resolve().parents[1],
+        [sys.executable, "-m", "conformance.agent", "--connect", ep, "--robot", "f1"],
+        cwd=Path(__file__).resolve().parent,
     )
     s = session(ep)
     replies = []

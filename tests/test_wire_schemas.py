@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jsonschema import Draft202012Validator
+from wire_schemas import payload_obj, validator
 
 from synform import assembly, wire
 from synform.assembly.fault_control import FaultControl
@@ -26,7 +27,6 @@ from synform.scenario.loading import load_scenario, resolve_scenario, scenario_f
 from synform.scenario.schema import Scenario
 from synform.wire.garbage import templates
 from synform.wire.schemas import load_schema, schema_names
-from tests.wire_schemas import payload_obj, validator
 
 SCN = load_scenario(resolve_scenario("paper_4_2"))
 

@@ -7,12 +7,12 @@ import json
 import subprocess
 
 import pytest
+from runtime_procs import synform
 
 from synform import assembly
 from synform.messages import CommandMsg
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim_world.ground_truth import GroundTruth
-from tests.runtime_procs import synform
 
 
 def _truth(actuator: str) -> GroundTruth:

@@ -1,4 +1,4 @@
-"""A follower written from docs/protocol.md alone: ``python -m tests.conformance.agent
+"""A follower written from docs/protocol.md alone: ``python -m conformance.agent
 --connect ENDPOINT --robot ID``. Delay mode ``none`` on an exact clock; its controller is a
 handling-point feedback linearisation with the slot's velocity fed forward (not the
 paper's MPC: the protocol does not prescribe a controller). Runs until SIGTERM/SIGINT."""
@@ -14,7 +14,7 @@ import struct
 import threading
 import time
 
-from tests.conformance.wire_min import (
+from conformance.wire_min import (
     error_eq10,
     key,
     pack,

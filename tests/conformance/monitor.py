@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 import threading
 
-from tests.conformance.wire_min import key, session, slot, unpack
+from conformance.wire_min import key, session, slot, unpack
 
 
 class Monitor:
