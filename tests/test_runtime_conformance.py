@@ -27,7 +27,7 @@ import pytest
 from conformance.monitor import Monitor
 from conformance.wire_min import key, pack, session, unpack
 from runtime_procs import Lines, synform
-from test_doc_keys import check_metrics_keys
+from test_architecture_doc_keys import check_metrics_keys
 
 from synform.runtime.transport import free_endpoint
 
