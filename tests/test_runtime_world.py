@@ -13,12 +13,13 @@ import pytest
 from runtime_procs import synform
 
 from synform import wire
-from synform.messages import CommandMsg, PoseMsg
+from synform.messages import CommandMsg, PoseMsg, Sensed
 from synform.runtime.transport import Bus, free_endpoint
 
 SOLO = """
 name = "solo"
 duration_s = 2.0
+obstacles = [{ x_m = 3.0, y_m = 0.0, radius_m = 0.5 }, { x_m = 50.0, y_m = 0.0, radius_m = 0.5 }]
 [robots.leader]
 reference = { v_mps = 1.0, w_radps = 0.0 }
 """
@@ -50,6 +51,7 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
         assert started.wait(20.0)
         p0 = _pose(bus, "leader")
         assert (p0.robot, p0.x_m, p0.y_m) == ("leader", 0.0, 0.0)  # at rest until commanded
+        assert p0.sensed == (Sensed(3.0, 0.0, 0.5),)  # its range sensor: the near obstacle
         cmd = bus.publisher(wire.key_cmd("demo", "leader"))
         cmd.put(wire.encode_cmd(CommandMsg("leader", 1, 0, 1.0, 0.0)))
         for bad in (
@@ -77,6 +79,8 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
     assert m["processes"]["world"] == world.pid
     x_end = float((out / "world.csv").read_text().splitlines()[-1].split(",")[1])
     assert 1.0 < x_end < 2.0  # moved at 1 m/s from its command's arrival until t = 2 s
+    clearance = m["robots"]["leader"]["min_obstacle_clearance_m"]
+    assert m["collisions"] == 0 and clearance == pytest.approx(3.0 - 0.5 - 0.2 - x_end)
 
 
 def test_agent_without_world_holds_still_and_stops_cleanly(procs, tmp_path: Path) -> None:
@@ -140,3 +144,44 @@ def test_an_agent_runs_on_its_own_clock_and_moves_its_robot(procs, tmp_path: Pat
     m = json.loads((tmp_path / "m.json").read_text())
     assert m["processes"]["leader"] == agent.pid
     assert m["robots"]["leader"]["ticks"] >= 15 and m["robots"]["leader"]["max_abs_v"] > 0.5
+
+
+DUO = """
+name = "duo"
+duration_s = 2.0
+[robots.leader]
+reference = { v_mps = 1.0, w_radps = 0.0 }
+[robots.f1]
+pose = { x_m = -5.0, y_m = 0.0, theta_deg = 0.0 }
+leader = "leader"
+rho_m = 1.0
+phi_deg = 0.0
+"""
+
+
+def test_require_settle_fails_a_run_whose_follower_never_settled_or_was_lost(
+    procs, tmp_path: Path
+) -> None:
+    """Nobody commands f1 (5 m off its slot for 2 s) and its agent's token goes mid-run:
+    --require-settle turns both into exit 1 after the metrics are written."""
+    path = tmp_path / "duo.toml"
+    path.write_text(DUO)
+    ep = free_endpoint()
+    procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
+    world = procs.start(
+        synform("world", "--connect", ep, "--require-settle", "--json", str(tmp_path / "m.json"))
+    )
+    with Bus.client([ep], timeout_s=20.0) as bus, Bus.client([ep], timeout_s=20.0) as f1:
+        started = threading.Event()
+        bus.subscribe(wire.key_pose("demo", "leader"), lambda k, p: started.set())
+        bus.token(wire.key_alive("demo", "agent/leader"))
+        f1.token(wire.key_alive("demo", "agent/f1"))
+        assert started.wait(20.0)
+        f1.close()  # f1's agent dies during the run
+        _, err = world.communicate(timeout=20)
+    assert world.returncode == 1, err
+    assert err.strip().splitlines()[-1] == (
+        "synform: error: --require-settle: the run missed its goal: never settled: f1; "
+        "lost during the run: f1"
+    )
+    assert json.loads((tmp_path / "m.json").read_text())["all_settled"] is False

@@ -1,10 +1,17 @@
 """Receding-horizon controller of Fig. 5, in CasADi: accelerations are the inputs.
 
-State ``(e_x, e_y, e_θ, v_i, ω_i)``, parameters ``(v_j, ω_j, ρ_d, φ_d, d)``, controls
-``(a_v, a_ω)``. Discretised so that it matches what the robot really does (zero-order-hold
-velocity commands): over period k the robot applies ``c_k = (v_k + a_v,k·δ, ω_k + a_ω,k·δ)``,
-which becomes the next velocity state, and the error evolves by eq. 11 under ``c_k``
-(one RK4 step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
+State ``(e_x, e_y, e_θ, v_i, ω_i)`` plus the robot's own position and heading (position
+relative to where it is now, for collision avoidance: ``agents.control.avoidance``), controls
+``(a_v, a_ω)``; the sensed objects come last in the parameters. Two references
+(``MpcParams.reference``, docs/control.md): ``"paper"`` has Fig. 5's parameters
+``(v_j, ω_j, ρ_d, φ_d, d)`` for the whole horizon and eq. 11 as the model; ``"slot"`` has
+the slot's ``(v_s, u_s, ω_s)`` for every period, the moving-frame error rates as the model,
+and also weighs the command's deviation from the slot's velocity.
+
+Discretised so that it matches what the robot really does (zero-order-hold velocity
+commands): over period k the robot applies ``c_k = (v_k + a_v,k·δ, ω_k + a_ω,k·δ)``, which
+becomes the next velocity state, and the error evolves by the model under ``c_k`` (one RK4
+step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
 Fig. 5 puts the R weights on ``W(0,0)``: a typo; they weigh the accelerations here.
 
 The NLP is solved by CasADi's ``sqpmethod`` with the ``qrqp`` QP solver, warm-started
@@ -22,9 +29,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from synform.agents.tracking_error import error_rates
+from synform.agents.control.avoidance import NO, avoidance_cost, object_params
+from synform.agents.tracking_error import error_rates, frame_error_rates
 
-NX, NU, NP = 5, 2, 10  # states, controls, parameters (x0 + v_j, w_j, rho, phi, d)
+NX, NU = 8, 2  # states (e_x, e_y, e_θ, v, ω, x, y, θ), controls
+QP_MAX_ITER = 50  # qrqp iterations per SQP step
+NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
+NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
 
 
 @dataclass(frozen=True)
@@ -41,6 +52,11 @@ class MpcParams:
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
     max_iter: int = 25
+    reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
+    q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
+    avoid_slots: int = 4  # sensed objects the controller keeps its distance from
+    safety_margin_m: float = 0.3  # wanted surface-to-surface distance
+    avoid_weight: float = 200.0  # penalty weight of the soft safety distance
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,20 +68,32 @@ class MpcSolution:
     status: str
 
 
-def _discrete_model(p: MpcParams) -> ca.Function:
+def _paper_rates(e: ca.SX, v: ca.SX, w: ca.SX, par: ca.SX) -> ca.SX:
+    """Eq. 11; ``par = (v_j, ω_j, ρ_d, φ_d, d)``."""
+    args = [par[i] for i in range(NP_PAPER)]
+    return ca.vertcat(*error_rates(e[0], e[1], e[2], v, w, *args, sin=ca.sin, cos=ca.cos))
+
+
+def _slot_rates(e: ca.SX, v: ca.SX, w: ca.SX, par: ca.SX) -> ca.SX:
+    """The slot reference's error dynamics; ``par = (v_s, u_s, ω_s, d)``."""
+    args = [par[i] for i in range(NP_STAGE + 1)]
+    return ca.vertcat(*frame_error_rates(e[0], e[1], e[2], v, w, *args, sin=ca.sin, cos=ca.cos))
+
+
+def _discrete_model(p: MpcParams, rates: Callable, n_par: int) -> ca.Function:
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
-    par = ca.SX.sym("par", 5)  # v_j, w_j, rho_d, phi_d, d
+    par = ca.SX.sym("par", n_par)
     dt = p.period_s
     v_new = x[3] + u[0] * dt
     w_new = x[4] + u[1] * dt
+    th_mid = x[7] + 0.5 * w_new * dt  # eq. 3 over one period (midpoint heading)
+    pose_next = ca.vertcat(
+        x[5] + v_new * dt * ca.cos(th_mid), x[6] + v_new * dt * ca.sin(th_mid), x[7] + w_new * dt
+    )
 
     def f(e: ca.SX) -> ca.SX:
-        return ca.vertcat(
-            *error_rates(
-                e[0], e[1], e[2], v_new, w_new, *[par[i] for i in range(5)], sin=ca.sin, cos=ca.cos
-            )
-        )
+        return rates(e, v_new, w_new, par)
 
     e = x[:3]
     k1 = f(e)
@@ -73,7 +101,13 @@ def _discrete_model(p: MpcParams) -> ca.Function:
     k3 = f(e + 0.5 * dt * k2)
     k4 = f(e + dt * k3)
     e_next = e + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new)])
+    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new, pose_next)])
+
+
+def n_params(p: MpcParams) -> int:
+    """Length of the NLP's parameter vector for ``p.reference``, the objects included."""
+    own = NX + NP_PAPER if p.reference == "paper" else NX + 1 + NP_STAGE * p.horizon
+    return own + NO * p.avoid_slots
 
 
 @functools.lru_cache(maxsize=8)
@@ -81,20 +115,39 @@ def nlp_solver(p: MpcParams) -> ca.Function:
     """The interpreted NLP solver for ``p``; built once per process and parameter set
     (robots with the same parameters share it: warm starts live in each controller)."""
     n = p.horizon
-    step = _discrete_model(p)
     xs = ca.SX.sym("X", NX, n + 1)
     us = ca.SX.sym("U", NU, n)
-    par = ca.SX.sym("P", NP)
-    q, r, qn = (ca.DM(w) for w in (p.q, p.r, p.q_terminal))
+    par = ca.SX.sym("P", n_params(p))
+    if p.reference == "paper":
+        step = _discrete_model(p, _paper_rates, NP_PAPER)
+        stages = [par[NX : NX + NP_PAPER]] * n
+    elif p.reference == "slot":
+        step = _discrete_model(p, _slot_rates, NP_STAGE + 1)
+        first = NX + 1
+        stages = [
+            ca.vertcat(par[first + NP_STAGE * k : first + NP_STAGE * (k + 1)], par[NX])
+            for k in range(n)
+        ]
+    else:
+        raise ValueError(f"controller.reference: unknown {p.reference!r} (use 'paper' or 'slot')")
+    q, r, qn, qv = (ca.DM(w) for w in (p.q, p.r, p.q_terminal, p.q_velocity))
+    objects = par[n_params(p) - NO * p.avoid_slots :]
     cost = 0
     g = [xs[:, 0] - par[:NX]]
     for k in range(n):
         cost += ca.dot(q, xs[:3, k] ** 2) + ca.dot(r, us[:, k] ** 2)
-        g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], par[NX:]))
+        if p.reference == "slot":  # the command c_k against the slot's (v_s, ω_s)
+            cost += ca.dot(qv, (xs[3:5, k + 1] - stages[k][[0, 2]]) ** 2)
+        g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], stages[k]))
+        avoid = avoidance_cost(
+            xs[5, k + 1], xs[6, k + 1], k + 1, objects, p.period_s, p.avoid_slots
+        )
+        cost += p.avoid_weight * avoid
     cost += ca.dot(qn, xs[:3, n] ** 2)
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     nlp = {"x": w, "f": cost, "g": ca.vertcat(*g), "p": par}
-    return ca.nlpsol("mpc", _solver_plugin(p), nlp, _options(p))
+    name = "mpc" if p.reference == "paper" else f"mpc_{p.reference}"
+    return ca.nlpsol(name, _solver_plugin(p), nlp, _options(p))
 
 
 def _solver_plugin(p: MpcParams) -> str:
@@ -116,6 +169,9 @@ def _options(p: MpcParams) -> dict:
                 "print_header": False,
                 "print_info": False,
                 "error_on_fail": False,
+                # The avoidance penalty is not convex; on rare iterates qrqp then wanders
+                # for thousands of iterations. Capped, the SQP step is just shorter.
+                "max_iter": QP_MAX_ITER,
             },
             "print_header": False,
             "print_iteration": False,
@@ -162,7 +218,9 @@ class MpcController:
         self._stats = compiled is None  # a compiled solver keeps no statistics
 
         inf = np.inf
-        x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))
+        x_lo = np.tile(
+            [-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps, -inf, -inf, -inf], (n + 1, 1)
+        )
         x_hi = -x_lo
         x_lo[0, 3:], x_hi[0, 3:] = -inf, inf  # the current velocity is given, not bounded
         u_hi = np.tile([p.a_v_max_mps2, p.a_w_max_radps2], (n, 1))
@@ -174,6 +232,7 @@ class MpcController:
         self._w_init = np.empty_like(self._w0)  # the shifted warm start, reused every solve
         self._lam_w = ca.DM.zeros(self._w0.size)
         self._lam_g = ca.DM.zeros(self._nx_all)
+        self._no_objects = object_params((0.0, 0.0, 0.0), (), 0.0, 0.0, p.avoid_slots)
 
     def reset(self) -> None:
         """Forget the warm start (after a jump in the problem, e.g. a new leader epoch)."""
@@ -188,11 +247,36 @@ class MpcController:
         leader_velocity: tuple[float, float],
         rho_d: float,
         phi_d: float,
+        heading_rad: float = 0.0,
+        objects: np.ndarray | None = None,
     ) -> MpcSolution:
-        """Solve Fig. 5's problem from the current error and velocity."""
+        """Fig. 5's problem (the paper's reference) from the current error and velocity;
+        ``objects`` are the sensed objects' slots (``avoidance.object_params``)."""
         p = self.params
-        n = p.horizon
-        par = np.array((*error, *own_velocity, *leader_velocity, rho_d, phi_d, p.d_m))
+        assert p.reference == "paper", "the slot reference is solved by track()"
+        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
+        return self._solve(np.array((*x0, *leader_velocity, rho_d, phi_d, p.d_m)), objects)
+
+    def track(
+        self,
+        error: tuple[float, float, float],
+        own_velocity: tuple[float, float],
+        twists: np.ndarray,
+        heading_rad: float = 0.0,
+        objects: np.ndarray | None = None,
+    ) -> MpcSolution:
+        """The slot reference: ``error`` against the slot's pose, ``twists`` the slot's
+        ``(v_s, u_s, ω_s)`` over each of the N periods (``slot_twists``)."""
+        p = self.params
+        assert p.reference == "slot", "the paper's reference is solved by solve()"
+        assert twists.shape == (p.horizon, NP_STAGE)
+        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
+        return self._solve(np.concatenate((x0, (p.d_m,), twists.ravel())), objects)
+
+    def _solve(self, own: np.ndarray, objects: np.ndarray | None) -> MpcSolution:
+        """One solve; ``own`` starts with ``x0 = (e, v_i, ω_i, 0, 0, θ_i)``."""
+        n = self.params.horizon
+        par = np.concatenate((own, self._no_objects if objects is None else objects))
         # Warm start: the previous solution shifted one period; its first state is x0.
         w0, prev, nx = self._w_init, self._w0, self._nx_all
         w0[:NX] = par[:NX]

@@ -15,12 +15,19 @@ from synform.cli.common import (
     console,
     err_console,
     fail,
+    file_option,
+    folder_option,
     load,
     metrics_json_option,
     set_option,
 )
 from synform.runtime.fleet import FleetConfigError, FleetRun, run_fleet
-from synform.runtime.transport import DEFAULT_ENDPOINT, TransportError, check_endpoint
+from synform.runtime.transport import (
+    DEFAULT_ENDPOINT,
+    TransportError,
+    check_endpoint,
+    free_endpoint,
+)
 from synform.scenario.chaos_plan import ChaosError, load_plan
 from synform.scenario.loading import resolve_scenario
 
@@ -34,22 +41,22 @@ from synform.scenario.loading import resolve_scenario
     default=None,
     help="Seconds of true time to run (default: the scenario's duration_s).",
 )
-@click.option("--seed", type=int, default=None, help="Seed of the link models.")
+@click.option(
+    "--seed", type=int, default=None, help="Seed of the link models (default: the scenario's)."
+)
 @set_option
 @metrics_json_option
-@click.option(
+@folder_option(
     "--out",
     "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Write a run folder here (with every process's log in logs/).",
+    "Write a run folder here (with every process's log in logs/).",
 )
 @click.option(
     "--listen",
     "endpoint",
-    default=DEFAULT_ENDPOINT,
-    show_default=True,
-    help="The emulator router's endpoint (loopback by default).",
+    default=None,
+    help="The emulator router's endpoint (default: a free loopback port, printed; e.g. "
+    f"{DEFAULT_ENDPOINT}).",
 )
 @click.option(
     "--start-timeout",
@@ -67,12 +74,10 @@ from synform.scenario.loading import resolve_scenario
     help="Watch live in Rerun: the native viewer where a display exists, else the web "
     "viewer on 127.0.0.1 (its URL is printed).",
 )
-@click.option(
+@file_option(
     "--record",
     "record_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Keep a complete Rerun recording here (with --monitor and --out: OUT/run.rrd).",
+    "Keep a complete Rerun recording here (with --monitor and --out: OUT/run.rrd).",
 )
 @click.option(
     "--secure",
@@ -80,19 +85,15 @@ from synform.scenario.loading import resolve_scenario
     help="Per-process credentials and the router's least-privilege ACL, generated for "
     "this run into a private temporary folder and deleted at its end.",
 )
-@click.option(
+@folder_option(
     "--secrets",
     "secrets_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Like --secure, with the credentials of this `synform deploy secrets` folder.",
+    "Like --secure, with the credentials of this `synform deploy secrets` folder.",
 )
-@click.option(
+@file_option(
     "--chaos",
     "chaos_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="A chaos plan (TOML): process kills and restarts, clock steps, garbage floods "
+    "A chaos plan (TOML): process kills and restarts, clock steps, garbage floods "
     "during the run (docs/reliability.md).",
 )
 @config_errors
@@ -103,7 +104,7 @@ def up(
     overrides: tuple[str, ...],
     json_path: Path | None,
     out_dir: Path | None,
-    endpoint: str,
+    endpoint: str | None,
     start_timeout_s: float,
     quiet: bool,
     monitor: bool,
@@ -126,6 +127,9 @@ def up(
             plan = load_plan(chaos_path, scn)
         except ChaosError as exc:
             fail(f"--chaos: {exc}")
+    if endpoint is None:  # two runs on one machine never clash
+        endpoint = free_endpoint()
+        err_console.print(f"router endpoint: {endpoint}", highlight=False)
     try:
         check_endpoint(endpoint)
     except TransportError as exc:

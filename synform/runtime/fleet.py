@@ -29,6 +29,7 @@ from rich.live import Live
 
 from synform import assembly, wire
 from synform.observe.live_status import LiveStatus, runtime_table
+from synform.observe.run_folder import write_json
 from synform.observe.summary import summary_table
 from synform.observe.viewer import has_display, web_url
 from synform.runtime.chaos_injector import ChaosRunner
@@ -140,19 +141,31 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
             sup, scn, endpoint, stop, run.start_timeout_s, run.quiet, overlay, console, err_console,
             viewer_url, run.plan,
         )  # fmt: skip
+        if code == 0 and (dead := sup.unexpected_exit()) is not None:
+            code = _error(err_console, _died(dead))  # lost before it was asked to stop
     finally:
+        t0 = time.monotonic()
         sup.stop_all()
+        stop_s = time.monotonic() - t0
         if fresh:
             shutil.rmtree(tmp / "secrets", ignore_errors=True)
+    teardown = sup.teardown(lambda name: "agent" if name in scn.robots else name)
+    err_console.print(f"synform up: {_teardown_line(teardown, stop_s)}", highlight=False)
     # Every child stopped by us must have stopped cleanly (SIGTERM before its handler was
-    # installed counts as clean); the first failure was reported already.
+    # installed counts as clean); the first failure was reported already. Once the world
+    # has finished and written its metrics, an unclean stop is a warning: the run's data
+    # is complete.
     first = sup.first_failure
     for c in sup.children.values():
         if c is not first and c.returncode not in (0, -signal.SIGTERM) and not c.chaos_killed:
-            err_console.print(f"[yellow]synform up:[/] {_died(c)}", highlight=False)
-            code = code or EXIT_RUNTIME
+            if code == 0:
+                err_console.print(f"[yellow]synform up: warning:[/] {_unclean(c)}", highlight=False)
+            else:
+                err_console.print(f"[yellow]synform up:[/] {_died(c)}", highlight=False)
     if code == 0:
-        metrics = json.loads(metrics_path.read_text())
+        metrics = {**json.loads(metrics_path.read_text()), "teardown": teardown}
+        for path in (metrics_path, *([out_dir / "metrics.json"] if out_dir else [])):
+            write_json(path, metrics)
         console.print(summary_table(metrics))
         console.print(runtime_table(metrics))
         if out_dir is not None:
@@ -162,6 +175,29 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
     if code == 0 or out_dir is not None:
         shutil.rmtree(tmp, ignore_errors=True)
     return code
+
+
+def _unclean(child: Child) -> str:
+    how = (
+        f"needed SIGKILL: still running {child.stop_s:.2f} s after SIGTERM "
+        f"(grace {child.grace_s:.2f} s)"
+        if child.sigkilled
+        else f"{child.describe_exit()} {child.stop_s:.2f} s after SIGTERM"
+    )
+    return (
+        f"{child.name} (pid {child.pid}) {how}; the run had finished, its metrics are "
+        f"complete (log: {child.log_path})"
+    )
+
+
+def _teardown_line(teardown: dict[str, Any], took_s: float) -> str:
+    """How long stopping took, per role (SIGTERM to exit) and SIGKILLed children."""
+    parts = []
+    for role, r in teardown["roles"].items():
+        many = f" x{r['n']} p50 {r['p50_s']:.2f} s max" if r["n"] > 1 else ""
+        killed = f" (SIGKILL: {', '.join(r['sigkilled'])})" if r["sigkilled"] else ""
+        parts.append(f"{role}{many} {r['max_s']:.2f} s{killed}")
+    return f"stopped in {took_s:.2f} s: {', '.join(parts)}"
 
 
 def _error(err_console: Console, message: str) -> int:
@@ -265,6 +301,7 @@ def _watch(
                 return EXIT_SIGNAL[stop.signum]
             world = sup.children["world"]
             if world.returncode == 0:
+                world.stopping = True  # the run's end: an expected exit
                 return 0
             if (dead := failed()) is not None:
                 return _error(err_console, f"{_died(dead)}\nstopping every other process")

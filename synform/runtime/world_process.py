@@ -39,10 +39,12 @@ from synform.scenario.schema import Scenario
 from synform.sim_world.ground_truth import GroundTruth, RunRecord
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.recovery import fault_report
+from synform.sim_world.sensing import sense
 
 log = logging.getLogger("synform.world")
 TELEMETRY_GRACE_S = 0.3  # after the end: the last ticks' reports are still on their way
 MAX_CHAOS_EVENTS = 100_000
+SILENT_PERIODS = 5  # a live agent without a command for this long is silent (warned, counted)
 TELEMETRY_RING_PERIODS = 8  # reports kept between two drains (one period apart)
 
 
@@ -102,6 +104,11 @@ class WorldProcess:
         self.emulator_stats: dict | None = None
         self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
         self._cpu_at_start_s = 0.0
+        # Misbehaviour per robot (docs/protocol.md, "What the world does with bad input").
+        self.early_commands = dict.fromkeys(scn.robots, 0)  # commands before T = 0
+        self.silent_spells = dict.fromkeys(scn.robots, 0)  # live, but no command for a while
+        self._last_cmd_s: dict[str, float] = {}  # true time of the last accepted command
+        self._silent: set[str] = set()  # robots in a silent spell now
         bus.token(wire.key_alive(fleet, "world"))
 
     def _now_locked(self) -> float:
@@ -120,7 +127,9 @@ class WorldProcess:
                 return []  # not started: no pose yet, the agent holds
             t = self._now_locked()
             pose = self.gt.pose(rid, t)
-        return [(wire.key_pose(self.scn.fleet, rid), wire.encode_pose(PoseMsg(rid, *pose, t)))]
+            sensed = sense(self.gt.spec, self.gt.world, rid, t)  # the robot's range sensor
+        reply = PoseMsg(rid, *pose, t, sensed)
+        return [(wire.key_pose(self.scn.fleet, rid), wire.encode_pose(reply))]
 
     def _on_cmd(self, key: str, payload: bytes) -> None:
         cmd = self.drops.decoded(
@@ -131,14 +140,22 @@ class WorldProcess:
         ahead = None
         with self._lock:
             if self._t0 is None:
+                if cmd.robot in self.early_commands:  # an unknown id grows nothing
+                    self.early_commands[cmd.robot] += 1
                 self.drops.drop("cmd_before_start", key)
                 return
             t = self._now_locked()
             reason = self.gt.command(cmd, t)
+            if reason is None:
+                self._last_cmd_s[cmd.robot] = t
             if reason is None and cmd.next_in_s is not None:
                 t_next = t + cmd.next_in_s
-                ahead = PoseMsg(cmd.robot, *self.gt.pose_ahead(cmd.robot, t_next), t_next,
-                                step=cmd.step + 1)  # fmt: skip
+                # The scan of that instant too: obstacles are exact, other robots are where
+                # their held commands take them (a command sent before then moves them less
+                # than one period's worth).
+                sensed = sense(self.gt.spec, self.gt.world, cmd.robot, t_next)
+                pose_next = self.gt.pose_ahead(cmd.robot, t_next)
+                ahead = PoseMsg(cmd.robot, *pose_next, t_next, sensed, step=cmd.step + 1)
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
         elif ahead is not None and not self._next_pubs[cmd.robot].put_unless_closed(
@@ -214,9 +231,10 @@ class WorldProcess:
         with self._lock:
             (self._alive.add if alive else self._alive.discard)(rid)
             if self._t0 is not None:
-                self.gt.note(
-                    self._now_locked(), "robot_alive" if alive else "robot_lost", robot=rid
-                )
+                now = self._now_locked()
+                self.gt.note(now, "robot_alive" if alive else "robot_lost", robot=rid)
+                if alive:  # a restarted agent's silence counts from its return
+                    self._last_cmd_s[rid] = now
             self._check_all_alive()
         if self._t0 is not None and not alive:
             log.warning("robot %s is gone", rid)
@@ -254,6 +272,7 @@ class WorldProcess:
                 lost = [rid for rid in self.scn.robots if rid not in self._alive]
                 for rid in self.gt.brake(t, lost):
                     self.gt.note(t, "watchdog_stop", robot=rid)
+                self._check_silent(t)
                 poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
             for rid, pose in poses.items():
@@ -268,6 +287,20 @@ class WorldProcess:
         with self._lock:
             self.gt.note(self.gt.duration_s, "run_end")
             return self.gt.record()
+
+    def _check_silent(self, t: float) -> None:
+        """A live agent that has sent no command for ``SILENT_PERIODS`` periods (since T = 0
+        or its last command) starts a silent spell: one warning and one count per spell."""
+        limit = SILENT_PERIODS * self.scn.period_s
+        for rid in self.scn.robots:
+            quiet = rid in self._alive and t - self._last_cmd_s.get(rid, 0.0) > limit
+            if quiet and rid not in self._silent:
+                self._silent.add(rid)
+                self.silent_spells[rid] += 1
+                self.gt.note(t, "agent_silent", robot=rid)
+                log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
+            elif not quiet:
+                self._silent.discard(rid)
 
     def metrics(self, rec: RunRecord) -> dict:
         """The metrics JSON of ``docs/metrics.md`` (shell "up"), plus ``processes`` (name ->
@@ -312,14 +345,22 @@ class WorldProcess:
                 runtime["emulator"]["cpu_pct"] = (
                     100.0 * (em["cpu_s"] - first[1]) / (duration - first[0])
                 )
-        for rid, reports in rec.telemetry.items():
+        for rid in scn.robots:
+            reports, ticks = rec.telemetry.get(rid, []), rec.ticks.get(rid, [])
+            runtime[rid] = {
+                "commands_before_start": self.early_commands[rid],
+                "silent_spells": self.silent_spells[rid],
+                "ticks_without_report": len(ticks) - len(reports),
+            }
+            if runtime[rid]["ticks_without_report"]:
+                log.warning("robot %s: %d of %d ticks without telemetry",
+                            rid, len(ticks) - len(reports), len(ticks))  # fmt: skip
             if not reports:
                 continue
             last = reports[-1]
-            ticks = rec.ticks[rid]
             span_s = ticks[-1].t_true_s - ticks[0].t_true_s
             processes[rid] = last.pid
-            runtime[rid] = {
+            runtime[rid] |= {
                 "cpu_s": last.cpu_s,
                 "cpu_pct": 100.0 * (last.cpu_s - reports[0].cpu_s) / span_s if span_s > 0 else None,
                 "max_rss_mb": last.rss_mb,
@@ -328,7 +369,6 @@ class WorldProcess:
                 "tick_ms": _pcts([r.tick_ms for r in reports]),
                 "deadline_misses": last.deadline_misses,
                 "skipped_ticks": last.skipped_ticks,
-                "ticks_without_report": len(ticks) - len(reports),
             }
         m["processes"] = processes
         m["runtime"] = runtime
