@@ -10,6 +10,8 @@ import pytest
 from runtime_procs import synform
 
 from synform.runtime.transport import free_endpoint
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.security.forgery_probe import forged_keys_for
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -25,9 +27,9 @@ def test_check_acl_finds_that_f1_cannot_publish_as_another_robot(procs, tmp_path
     res = subprocess.run(synform(*check, "--robot", "f1"), capture_output=True, text=True,
                          timeout=90)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert (
-        "agent/f1's credentials: none of 21 forged puts" in res.stdout
-    )  # 4 robots x 3, 5 poses, 4 links
+    forged = len(forged_keys_for(load_scenario(resolve_scenario("default")), "f1"))
+    assert forged == 26  # 4 other robots x 3 keys, 5 poses, 5 delivered poses, 4 links
+    assert f"agent/f1's credentials: none of {forged} forged puts" in res.stdout
     ghost = subprocess.run(synform(*check, "--robot", "ghost"), capture_output=True, text=True,
                            timeout=90)  # fmt: skip
     assert ghost.returncode == 2 and ghost.stderr.startswith("synform: error: --robot ghost")

@@ -130,7 +130,7 @@ def runtime_table(metrics: Mapping) -> Table:
             name,
             str(pids.get(name, "-")),
             _f(r.get("cpu_pct"), "{:.1f}"),
-            _f(r["max_rss_mb"], "{:.0f}"),
+            _f(r.get("max_rss_mb"), "{:.0f}"),
             p99("loop_jitter_ms"),
             p99("pose_rtt_ms"),
             p99("tick_ms"),
