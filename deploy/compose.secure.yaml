@@ -12,7 +12,7 @@
 x-synform:
   project: "synform-default"
   scenario: "configs/default.toml"
-  scenario_sha256: "3f003c1a8f65bbccfdc5e32c2d921ab2eda28de9d2eade7d5dc80c0ede794cc3"
+  scenario_sha256: "23806715c6ba1cfc15bb85b4296c46600dec98feb1b288a040aa548a50c60a5e"
   overrides: []
   fleet: "demo"
   robots: ["leader", "f1", "f2", "f3", "f4"]

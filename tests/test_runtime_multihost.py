@@ -32,7 +32,7 @@ class Case:
 
 
 CASES = [
-    Case("default", 38.0, secure=False),  # this seed settles at 27.0 s in the sim shell
+    Case("default", 30.0, secure=False),  # this seed settles at 14.6 s in the sim shell
     Case("paper_4_1_line", 14.0, secure=True),  # 8.5 s; three robots keep the variant short
 ]
 
@@ -153,7 +153,7 @@ def test_formation_settles_across_namespaces(
     m = json.loads(metrics.read_text())
     assert m["shell"] == "up" and m["all_settled"], m["robots"]
     synced = [r for r, robot in scn.robots.items() if robot.leader and robot.delay_mode != "none"]
-    assert all(m["robots"][r]["syn_points"] > 0 for r in synced)
+    assert all(m["robots"][r]["sync_time_s"] is not None for r in synced), m["robots"]
     running = [*agents, emulator]
     net_ns = {os.readlink(f"/proc/{p.pid}/ns/net") for p in running}
     assert len(net_ns) == len(running)  # each in a network namespace of its own ...
