@@ -70,3 +70,28 @@ def free_maps(paths: set[str]) -> set[str]:
     return {p.rsplit(".", 1)[0] for p in paths if p.endswith("<*>") and "." in p} | (
         {""} if "<*>" in paths else set()
     )
+
+
+def metrics_keys(shell: str) -> tuple[set[str], set[str]]:
+    """(every documented metrics path, those every run of ``shell`` must emit)."""
+    docs = declared("metrics.md")
+    allowed = prefixes(normalise(docs))
+    must = normalise({p for p, note in docs.items() if _required_in(note, shell)})
+    return allowed, must
+
+
+def _required_in(note: str, shell: str) -> bool:
+    """A key's comment says when it appears: ``[up]``, ``[sim]``, ``[when …]`` (not always)."""
+    if note.startswith("[when"):
+        return False
+    if note.startswith("[up]"):
+        return shell == "up"
+    return not note.startswith("[chaos]")
+
+
+def check_metrics_keys(metrics: dict, shell: str) -> None:
+    allowed, must = metrics_keys(shell)
+    named = {p for p in prefixes(declared("metrics.md")) if "<" not in p}
+    emitted = data_paths(metrics, free_maps(allowed), named)
+    assert emitted <= allowed, f"metrics keys missing from docs/metrics.md: {emitted - allowed}"
+    assert must <= emitted, f"documented metrics keys a {shell} run did not emit: {must - emitted}"

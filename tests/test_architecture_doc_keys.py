@@ -12,7 +12,7 @@ import json
 import subprocess
 from typing import Any
 
-from doc_keys import data_paths, declared, free_maps, normalise, prefixes
+from doc_keys import check_metrics_keys, data_paths, declared, free_maps, normalise, prefixes
 from runtime_procs import synform
 
 from synform.scenario.loading import bundled_scenarios, load_scenario
@@ -77,31 +77,6 @@ def _open_key(path: str, open_: set[str]) -> str | None:
             named = {"match", "at_s", "for_s"}
             return path if key in named else f"{o}.<*>"
     return path
-
-
-def metrics_keys(shell: str) -> tuple[set[str], set[str]]:
-    """(every documented metrics path, those every run of ``shell`` must emit)."""
-    docs = declared("metrics.md")
-    allowed = prefixes(normalise(docs))
-    must = normalise({p for p, note in docs.items() if _required_in(note, shell)})
-    return allowed, must
-
-
-def _required_in(note: str, shell: str) -> bool:
-    """A key's comment says when it appears: ``[up]``, ``[sim]``, ``[when …]`` (not always)."""
-    if note.startswith("[when"):
-        return False
-    if note.startswith("[up]"):
-        return shell == "up"
-    return not note.startswith("[chaos]")
-
-
-def check_metrics_keys(metrics: dict, shell: str) -> None:
-    allowed, must = metrics_keys(shell)
-    named = {p for p in prefixes(declared("metrics.md")) if "<" not in p}
-    emitted = data_paths(metrics, free_maps(allowed), named)
-    assert emitted <= allowed, f"metrics keys missing from docs/metrics.md: {emitted - allowed}"
-    assert must <= emitted, f"documented metrics keys a {shell} run did not emit: {must - emitted}"
 
 
 def test_metrics_md_lists_every_key_a_sim_run_emits(tmp_path) -> None:

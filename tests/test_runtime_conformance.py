@@ -26,8 +26,8 @@ import msgpack
 import pytest
 from conformance.monitor import Monitor
 from conformance.wire_min import key, pack, session, unpack
+from doc_keys import check_metrics_keys
 from runtime_procs import Lines, synform
-from test_architecture_doc_keys import check_metrics_keys
 
 from synform.runtime.transport import free_endpoint
 
