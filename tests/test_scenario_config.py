@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from scenario_text import star_robots
 
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import bundled_scenarios, load_scenario, resolve_scenario
@@ -14,14 +15,7 @@ duration_s = 5.0
 [network]
 dmax_s = 0.5
 delay = { dist = "uniform", min_s = 0.0, max_s = 0.5 }
-[robots.leader]
-reference = { v_mps = 1.0, w_radps = 0.0 }
-[robots.f1]
-pose = { x_m = -1.0 }
-leader = "leader"
-rho_m = 1.0
-phi_deg = 30.0
-"""
+""" + star_robots("f1", phi_deg=30.0)
 
 
 def write(tmp_path: Path, text: str) -> Path:

@@ -8,6 +8,7 @@ import json
 import pytest
 from click.testing import CliRunner
 from link_helpers import scenario
+from scenario_text import star_robots
 
 from synform.cli.main import cli
 from synform.scenario.fields import ScenarioError
@@ -169,14 +170,8 @@ delay = { dist = "empirical", file = "d.csv" }
 match = "leader->f1"
 delay = { dist = "normal", mean_s = 0.3, std_s = 0.1 }
 exceed_bound = true
-[robots.leader]
-reference = { v_mps = 1.0, w_radps = 0.0 }
-[robots.f1]
-pose = { x_m = -1.0 }
-leader = "leader"
-rho_m = 1.0
-phi_deg = 30.0
 """
+        + star_robots("f1", phi_deg=30.0)
     )
     scn = load_scenario(tmp_path / "s.toml")
     assert scn.network.delay.samples_s == (0.12, 0.30, 0.25)
