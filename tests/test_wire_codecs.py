@@ -12,6 +12,7 @@ from delay_fixtures import leader_msg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from synform.wire.admin import decode_fault_event, encode_fault_event
 from synform.wire.control import decode_state, encode_state
 from synform.wire.fields import WireError
 
@@ -104,3 +105,15 @@ def test_any_single_bit_flip_is_caught() -> None:
             orig.sender,
         )
         np.testing.assert_array_equal(back.traj, orig.traj)
+
+
+def test_link_names_of_the_longest_robot_ids_pass_and_others_are_refused() -> None:
+    """A link name joins two ids of up to 32 characters: 66, more than any one id may be."""
+    long_link = f"{'a' * 32}->{'b' * 32}"
+    event = {"event": "fault_set", "t_s": 1.0, "command": "c", "message": "m"}
+    assert decode_fault_event(encode_fault_event({**event, "links": [long_link]}))["links"] == [
+        long_link
+    ]
+    for bad in ("leader", "a->", f"{'a' * 33}->b", "a->b->c", 7):
+        with pytest.raises(WireError, match="^link name:"):
+            decode_fault_event(encode_fault_event({**event, "links": [bad]}))

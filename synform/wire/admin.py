@@ -17,6 +17,7 @@ from synform.wire.fields import (
     field_bool,
     field_float,
     field_int,
+    field_link_name,
     field_opt_float,
     field_str,
     field_text,
@@ -131,7 +132,7 @@ def _counts(obj: Any, names: tuple[str, ...]) -> dict[str, int]:
 
 def _links(obj: dict[str, Any], name: str, decode: Any) -> dict[str, Any]:
     val = _map(obj, name)
-    return {field_str({"k": k}, "k"): _nested(f"{name}.{k}", decode, v) for k, v in val.items()}
+    return {field_link_name(k): _nested(f"{name}.{k}", decode, v) for k, v in val.items()}
 
 
 def encode_emulator_stats(stats: dict[str, Any]) -> bytes:
@@ -229,7 +230,7 @@ def decode_fault_reply(payload: bytes) -> dict[str, Any]:
     names = obj.get("links")
     if not isinstance(names, list) or len(names) > MAX_LINKS:
         raise WireError("links: expected a list of link names")
-    out["links"] = [field_str({"link": n}, "link") for n in names]
+    out["links"] = [field_link_name(n) for n in names]
     if out["command"] == "set":
         out["set"] = _nested("set", _setting, obj.get("set"))
     return out
@@ -254,5 +255,5 @@ def decode_fault_event(payload: bytes) -> dict[str, Any]:
         "emulator_t_s": field_float(obj, "t_s", -1e9, 1e9),
         "command": field_text(obj, "command"),
         "message": field_text(obj, "message"),
-        "links": [field_str({"link": n}, "link") for n in names],
+        "links": [field_link_name(n) for n in names],
     }

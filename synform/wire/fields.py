@@ -9,9 +9,12 @@ The payloads are documented in ``docs/protocol.md``.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import msgpack
+
+from synform.messages import ID_PATTERN
 
 SCHEMA_VERSION = 1
 
@@ -71,6 +74,16 @@ def field_str(obj: dict[str, Any], name: str) -> str:
     if not isinstance(val, str) or not 0 < len(val) <= MAX_ID_LEN:
         raise WireError(f"{name}: expected a non-empty string of at most {MAX_ID_LEN} chars")
     return val
+
+
+LINK_NAME = re.compile(f"^{ID_PATTERN}->{ID_PATTERN}$")
+
+
+def field_link_name(name: Any) -> str:
+    """A link's name, ``sender->receiver`` (two robot ids: longer than any one id)."""
+    if not isinstance(name, str) or not LINK_NAME.match(name):
+        raise WireError(f"link name: expected 'sender->receiver' of robot ids, got {name!r:.80}")
+    return name
 
 
 def field_text(obj: dict[str, Any], name: str, max_len: int = MAX_TEXT_LEN) -> str:
