@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.world import World
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
+_TELEMETRY_FIELDS = tuple(f.name for f in fields(Telemetry))
 
 
 def new_samples(spec: RunSpec) -> WorldSamples:
@@ -230,6 +232,67 @@ class GroundTruth:
         events = sorted([*self.events, *syn, *self.spec.fault_windows], key=lambda e: e["t_s"])
         return RunRecord(ticks, self.samples, counters, misses, reports, events)
 
+    # -- checkpoints (sim_world.checkpoint) -----------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """Everything as plain values (lists, dicts, numbers, strings). The sample and event
+        lists are shared, not copied: encode the state before the ground truth changes."""
+        return {
+            "now_s": self.now_s,
+            "world": self.world.state(),
+            "samples": {
+                "t_s": self.samples.t_s,
+                "poses": self.samples.poses,
+                "formation_error_m": self.samples.formation_error_m,
+            },
+            "ticks": {
+                rid: [
+                    [ep, step, t.t_true_s, *t.pose, *t.command, _telemetry_row(t.telemetry)]
+                    for (ep, step), t in ticks.items()
+                ]
+                for rid, ticks in self._ticks.items()
+            },
+            "last": {rid: list(last) for rid, last in self._last.items()},
+            "epochs": {rid: [list(e) for e in eps] for rid, eps in self._epochs.items()},
+            "early": [_telemetry_row(t) for t in self._early.values()],
+            "watchdog_stops": sorted(self.watchdog_stops),
+            "events": self.events,
+        }
+
+    @classmethod
+    def from_state(cls, spec: RunSpec, s: dict[str, Any]) -> GroundTruth:
+        """The ground truth :meth:`state` described (malformed: KeyError, TypeError or
+        ValueError, which ``sim_world.checkpoint`` names)."""
+        gt = cls(spec)
+        gt.now_s = float(s["now_s"])
+        gt.world = World.from_state(s["world"])
+        smp = s["samples"]
+        gt.samples = WorldSamples(
+            t_s=[float(t) for t in smp["t_s"]],
+            poses={r: [_triple(p) for p in rows] for r, rows in smp["poses"].items()},
+            formation_error_m={
+                f: [float(e) for e in errs] for f, errs in smp["formation_error_m"].items()
+            },
+        )
+        gt._ticks = {
+            rid: {
+                (int(ep), int(step)): _Tick(
+                    float(t), _triple((x, y, th)), (float(v), float(w)), _telemetry(tel)
+                )
+                for ep, step, t, x, y, th, v, w, tel in rows
+            }
+            for rid, rows in s["ticks"].items()
+        }
+        gt._last = {rid: (int(ep), int(step)) for rid, (ep, step) in s["last"].items()}
+        gt._epochs = {
+            rid: [(int(ep), float(t)) for ep, t in eps] for rid, eps in s["epochs"].items()
+        }
+        early = [_telemetry(row) for row in s["early"]]
+        gt._early = {(t.robot, t.epoch, t.step): t for t in early if t is not None}
+        gt.watchdog_stops = set(s["watchdog_stops"])
+        gt.events = [dict(e) for e in s["events"]]
+        return gt
+
     def _row(self, tables: dict, rid: str, leader: str | None, step: int, t: _Tick) -> TickRecord:
         tel = t.telemetry
         phase = None
@@ -239,3 +302,24 @@ class GroundTruth:
             )
             phase = None if lt is None else t.t_true_s - lt
         return tick_record(rid, step, t.t_true_s, t.pose, t.command, tel, phase)
+
+
+def _triple(p: Iterable[float]) -> tuple[float, float, float]:
+    x, y, th = p
+    return float(x), float(y), float(th)
+
+
+def _telemetry_row(tel: Telemetry | None) -> list | None:
+    return None if tel is None else [getattr(tel, n) for n in _TELEMETRY_FIELDS]
+
+
+def _telemetry(row: list | None) -> Telemetry | None:
+    """A report from :func:`_telemetry_row`'s list, with the tuples the wire decoder makes."""
+    if row is None:
+        return None
+    d = dict(zip(_TELEMETRY_FIELDS, row, strict=True))
+    d["error"] = None if d["error"] is None else _triple(d["error"])
+    v, w = d["command"]
+    d["command"] = (float(v), float(w))
+    d["counters"] = {str(k): int(n) for k, n in d["counters"].items()}
+    return Telemetry(**d)

@@ -44,3 +44,16 @@ class World:
         b.pose = self.pose_at(rid, t_s)
         b.t_s = max(t_s, b.t_s)
         b.command = command
+
+    def state(self) -> dict[str, list[float]]:
+        """Per robot ``[t_s, x, y, θ, v, ω]``: the last command change and the command held
+        since (a checkpoint's, ``sim_world.checkpoint``)."""
+        return {rid: [b.t_s, *b.pose, *b.command] for rid, b in self._bodies.items()}
+
+    @classmethod
+    def from_state(cls, state: dict[str, list[float]]) -> World:
+        w = cls({})
+        for rid, (t_s, x, y, th, v, om) in state.items():
+            pose, command = (float(x), float(y), float(th)), (float(v), float(om))
+            w._bodies[rid] = _Body(float(t_s), pose, command)
+        return w

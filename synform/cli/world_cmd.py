@@ -6,14 +6,23 @@ from pathlib import Path
 
 import click
 
-from synform.cli.common import config_errors, console, fail, metrics_json_option, run_dir_option
+from synform.cli.common import (
+    config_errors,
+    console,
+    fail,
+    file_option,
+    metrics_json_option,
+    run_dir_option,
+)
 from synform.cli.runtime_common import EXIT_RUNTIME, client_options, runtime_errors, setup_logging
-from synform.observe.run_folder import write_json, write_run
+from synform.observe.checkpoint_file import remove_checkpoint
+from synform.observe.run_folder import CHECKPOINT, write_json, write_run
 from synform.observe.summary import goal_failures, summary_table
 from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.world_process import WorldProcess
 from synform.scenario.loading import scenario_from_dict
+from synform.sim_world.checkpoint import CheckpointError
 
 
 @click.command("world")
@@ -34,6 +43,12 @@ from synform.scenario.loading import scenario_from_dict
     type=click.Choice(["monitor"]),
     help="Also wait for this process's liveliness token before T = 0 (repeatable).",
 )
+@file_option(
+    "--checkpoint",
+    "checkpoint_path",
+    f"Checkpoint the run here and resume it from here if it exists (default: "
+    f"RUN_DIR/{CHECKPOINT} with --out, else none).",
+)
 @click.option(
     "--require-settle",
     is_flag=True,
@@ -52,9 +67,11 @@ def world(
     awaited: tuple[str, ...],
     require_settle: bool,
     duration_s: float | None,
+    checkpoint_path: Path | None,
 ) -> None:
     """Own true time for the scenario the emulator serves: start when every robot is alive,
-    stop after its duration_s, print the summary and write the metrics."""
+    stop after its duration_s, print the summary and write the metrics. With a checkpoint
+    file that exists, continue the run it holds instead (docs/reliability.md)."""
     tune_process()
     die_with_parent()
     setup_logging("world")
@@ -66,8 +83,13 @@ def world(
     bus, scn, emulator_pid = joined
     if duration_s is not None:  # validated again: fault windows must fit the new length
         scn = scenario_from_dict({**scn.model_dump(mode="json"), "duration_s": duration_s})
+    if checkpoint_path is None and out_dir is not None:
+        checkpoint_path = out_dir / CHECKPOINT
     with bus:
-        proc = WorldProcess(bus, scn, emulator_pid, awaited)
+        try:
+            proc = WorldProcess(bus, scn, emulator_pid, awaited, checkpoint_path)
+        except CheckpointError as exc:
+            fail(f"--checkpoint: {exc} (delete it to start a new run)")
         rec = proc.run(stop)
         if rec is None:  # stopped before the end: a clean stop, but no metrics of a part
             return
@@ -77,6 +99,8 @@ def world(
         write_json(json_path, metrics)
     if out_dir is not None:
         write_run(out_dir, scn, metrics, rec.ticks, rec.samples, rec.events)
+    if checkpoint_path is not None:  # the run is complete: nothing left to resume
+        remove_checkpoint(checkpoint_path)
     failures = goal_failures(metrics, rec.events) if require_settle else []
     if failures:
         fail(f"--require-settle: the run missed its goal: {'; '.join(failures)}", EXIT_RUNTIME)

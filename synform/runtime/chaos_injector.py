@@ -11,7 +11,9 @@ monotonic clock between them, so it keeps counting while the emulator or world i
 
 Every fault is put on ``chaos/events`` at its start and end, and all of them again every
 second (the world keeps each once), so a world that was cut off by an emulator restart
-still gets the whole record. A restarted world starts a new run: the record starts over.
+still gets the whole record -- as does a restarted world, which resumes the run from its
+checkpoint (docs/reliability.md): the faults it missed while down come with the next
+round.
 """
 
 from __future__ import annotations
@@ -146,12 +148,6 @@ class ChaosRunner:
             token = f.target if f.target in PROCESS_TARGETS else f"agent/{f.target}"
             while not self._stop.wait(POLL_S):
                 if self.is_alive(token):
-                    if f.target == "world":  # a new run: its record starts here
-                        self._events.clear()
-                        self._anchor = None
-                        while self.true_s() is None and not self._stop.wait(POLL_S):
-                            pass
-                        self._event(i, f, "start")
                     self._event(i, f, "end")
                     return
 

@@ -28,8 +28,9 @@ from rich.console import Console
 from rich.live import Live
 
 from synform import assembly, wire
+from synform.observe.checkpoint_file import remove_checkpoint
 from synform.observe.live_status import LiveStatus, runtime_table
-from synform.observe.run_folder import write_json
+from synform.observe.run_folder import CHECKPOINT, write_json
 from synform.observe.summary import summary_table
 from synform.observe.viewer import has_display, web_url
 from synform.runtime.chaos_injector import ChaosRunner
@@ -128,7 +129,12 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
             record_path = out_dir / "run.rrd"
         watched = run.monitor or record_path is not None
         world_args = ["world", "--connect", endpoint, *fleet, *logins, "--json", str(metrics_path)]
-        world_args += ["--out", str(out_dir)] if out_dir else []
+        # A restarted world resumes from its checkpoint; this run's first one starts anew.
+        checkpoint = (out_dir or tmp) / CHECKPOINT
+        if checkpoint.exists():
+            err_console.print(f"synform up: a new run: removed {checkpoint}", highlight=False)
+            remove_checkpoint(checkpoint)
+        world_args += ["--out", str(out_dir)] if out_dir else ["--checkpoint", str(checkpoint)]
         sup.spawn("world", world_args + (["--await", "monitor"] if watched else []))
         for rid in scn.order():
             sup.spawn(rid, ["agent", "--robot", rid, "--connect", endpoint, *fleet, *logins])

@@ -14,38 +14,72 @@ agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead")
 All state sits in one :class:`~sim_world.ground_truth.GroundTruth` behind one lock, and
 every time is read under that lock, so the world never reads itself in its past.
 
-Faults: a robot whose agent's liveliness token is gone (killed, or cut off with the
-router) is braked within its bounds by its own actuator watchdog (``GroundTruth.brake``);
-a live agent's command is held (zero-order hold) however long it stays.
+Faults: what the world does about lost and silent agents is decided by the pure
+``sim_world.watchdog.Watchdog`` (a lost agent's robot brakes within its bounds, a live
+agent's command is held however long it stays); this shell reports token changes to it.
 Faults injected by ``synform up --chaos`` arrive on ``chaos/events``; the metrics get one
 ``chaos`` entry per fault with the formation's recovery (``synform.fault_report``).
+
+Resuming: with a checkpoint file, the world writes its whole state there every
+``CHECKPOINT_EVERY_S`` of true time (``sim_world.checkpoint``; atomically,
+``synform.observe.checkpoint_file``). A world started with that file present continues
+that run instead of starting one: the same T = 0 (this host's monotonic clock, or the wall
+clock after a reboot), the record so far, every robot braked from the checkpoint's instant
+to now (``Watchdog.resume``). A checkpoint that cannot be resumed is an error, never a
+silent new run (docs/reliability.md, "A world that resumes").
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
+import math
 import os
 import threading
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from synform import assembly, wire
 from synform.messages import PoseMsg
+from synform.observe.checkpoint_file import pack_checkpoint, read_checkpoint, write_packed
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus
 from synform.scenario.schema import Scenario
+from synform.sim_world.checkpoint import CheckpointError, Restored, checkpoint, restore
 from synform.sim_world.ground_truth import GroundTruth, RunRecord
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.recovery import fault_report
 from synform.sim_world.sensing import sense
+from synform.sim_world.watchdog import SILENT_PERIODS, Watchdog
 
 log = logging.getLogger("synform.world")
 TELEMETRY_GRACE_S = 0.3  # after the end: the last ticks' reports are still on their way
 MAX_CHAOS_EVENTS = 100_000
-SILENT_PERIODS = 5  # a live agent without a command for this long is silent (warned, counted)
 TELEMETRY_RING_PERIODS = 8  # reports kept between two drains (one period apart)
+CHECKPOINT_EVERY_S = 1.0  # of true time: what a kill can lose (docs/reliability.md)
+# After resuming: an agent whose liveliness token has not shown up within this many periods
+# is gone (the tokens that exist arrive within milliseconds of subscribing).
+RESUME_TOKENS_PERIODS = 3
+BOOT_ID = Path("/proc/sys/kernel/random/boot_id")
+
+
+def _boot_id() -> str | None:
+    """This host's boot: within one, ``time.monotonic`` is one clock for every process."""
+    try:
+        return BOOT_ID.read_text().strip()
+    except OSError:
+        return None
+
+
+def scenario_id(scn: Scenario) -> str:
+    """The validated scenario's digest: a checkpoint resumes only the run it was taken of."""
+    text = json.dumps(scn.model_dump(mode="json"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _pcts(values: list[float]) -> dict[str, float | None]:
@@ -66,17 +100,36 @@ class WorldProcess:
         scn: Scenario,
         emulator_pid: int | None = None,
         awaited: tuple[str, ...] = (),
+        checkpoint_path: Path | None = None,
     ) -> None:
         self.bus = bus
         self.scn = scn
         self.emulator_pid = emulator_pid
-        self.gt = GroundTruth(assembly.run_spec(scn))
+        spec = assembly.run_spec(scn)
+        self.gt = GroundTruth(spec)
+        self.dog = Watchdog(tuple(spec.order()), spec.period_s)
         self.drops = DropLog(log)
         self._lock = threading.Lock()
         self._t0: float | None = None  # monotonic time of T = 0
-        self._alive: set[str] = set()
+        self._t0_wall = 0.0  # the wall clock's time of T = 0
         self._awaited = set(awaited)
         self._all_alive = threading.Event()
+        self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
+        self.emulator_stats: dict | None = None
+        self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
+        self._cpu_at_start_s = 0.0
+        self._cpu_before_s = 0.0  # CPU of this run's earlier world processes
+        self._checkpoint_path = checkpoint_path
+        self._scenario_id = scenario_id(scn)
+        self.checkpoint_ms: list[float] = []  # encode and write, per checkpoint
+        self.checkpoint_bytes = 0  # the last one's size
+        self.resumes: list[dict[str, float]] = []  # {from_s, at_s} per outage survived
+        self._seen: set[str] = set()  # agents whose token this process has seen
+        self._reconcile_at_s: float | None = None  # resumed: when unseen agents count as lost
+        # Before any callback can touch the state: a checkpoint to continue from.
+        restored = self._load_checkpoint()
+        if restored is not None:
+            self._resume(restored)
         fleet = scn.fleet
         self._pose_pubs = {
             rid: bus.publisher(wire.key_pose(fleet, rid), express=False, droppable=True)
@@ -100,15 +153,6 @@ class WorldProcess:
         bus.subscribe(wire.key_emulator_stats(fleet), self._on_emulator_stats)
         bus.subscribe(wire.key_emulator_events(fleet), self._on_fault_event)
         bus.subscribe(wire.key_chaos(fleet), self._on_chaos)
-        self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
-        self.emulator_stats: dict | None = None
-        self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
-        self._cpu_at_start_s = 0.0
-        # Misbehaviour per robot (docs/protocol.md, "What the world does with bad input").
-        self.early_commands = dict.fromkeys(scn.robots, 0)  # commands before T = 0
-        self.silent_spells = dict.fromkeys(scn.robots, 0)  # live, but no command for a while
-        self._last_cmd_s: dict[str, float] = {}  # true time of the last accepted command
-        self._silent: set[str] = set()  # robots in a silent spell now
         bus.token(wire.key_alive(fleet, "world"))
 
     def _now_locked(self) -> float:
@@ -140,14 +184,13 @@ class WorldProcess:
         ahead = None
         with self._lock:
             if self._t0 is None:
-                if cmd.robot in self.early_commands:  # an unknown id grows nothing
-                    self.early_commands[cmd.robot] += 1
+                self.dog.early(cmd.robot)
                 self.drops.drop("cmd_before_start", key)
                 return
             t = self._now_locked()
             reason = self.gt.command(cmd, t)
             if reason is None:
-                self._last_cmd_s[cmd.robot] = t
+                self.dog.command(cmd.robot, t)
             if reason is None and cmd.next_in_s is not None:
                 t_next = t + cmd.next_in_s
                 # The scan of that instant too: obstacles are exact, other robots are where
@@ -229,12 +272,12 @@ class WorldProcess:
         if rid not in self.scn.robots:
             return
         with self._lock:
-            (self._alive.add if alive else self._alive.discard)(rid)
-            if self._t0 is not None:
-                now = self._now_locked()
-                self.gt.note(now, "robot_alive" if alive else "robot_lost", robot=rid)
-                if alive:  # a restarted agent's silence counts from its return
-                    self._last_cmd_s[rid] = now
+            if alive:
+                self._seen.add(rid)
+            now = self._now_locked() if self._t0 is not None else None
+            event = self.dog.liveness(rid, alive, now)
+            if event is not None:
+                self.gt.note(now, event, robot=rid)
             self._check_all_alive()
         if self._t0 is not None and not alive:
             log.warning("robot %s is gone", rid)
@@ -246,41 +289,52 @@ class WorldProcess:
                 self._check_all_alive()
 
     def _check_all_alive(self) -> None:
-        if len(self._alive) == len(self.scn.robots) and not self._awaited:
+        if self.dog.all_alive and not self._awaited:
             self._all_alive.set()
 
     # -- the run ---------------------------------------------------------------------------
 
     def run(self, stop: threading.Event) -> RunRecord | None:
-        """Wait for the fleet, run ``duration_s`` of true time; None if stopped first."""
-        log.info("waiting for robots %s", ", ".join([*self.scn.robots, *self._awaited]))
-        while not self._all_alive.wait(0.1):
-            if stop.is_set():
-                return None
-        with self._lock:
-            self._t0 = time.monotonic()
-            self._cpu_at_start_s = usage()[0]
-            self.gt.note(0.0, "run_start")
-        log.info("run started: %s, %g s", self.scn.name, self.gt.duration_s)
+        """Wait for the fleet (unless resuming), run to ``duration_s`` of true time; None
+        if stopped first (after a last checkpoint)."""
+        if self._t0 is None:
+            log.info("waiting for robots %s", ", ".join([*self.scn.robots, *self._awaited]))
+            while not self._all_alive.wait(0.1):
+                if stop.is_set():
+                    return None
+            with self._lock:
+                self._t0 = time.monotonic()
+                self._t0_wall = time.time()
+                self._cpu_at_start_s = usage()[0]
+                self.gt.note(0.0, "run_start")
+            log.info("run started: %s, %g s", self.scn.name, self.gt.duration_s)
         period = self.scn.period_s
-        k = 0  # publishing at T = 0 starts every agent's clock together
+        # Publishing at T = 0 starts every agent's clock together; a resumed world keeps
+        # the grid of its first T = 0.
+        k = math.ceil((time.monotonic() - self._t0) / period - 1e-9)
+        next_checkpoint_s = 0.0
         while not stop.is_set():
             sleep_until(self._t0 + k * period)
             k += 1
             with self._lock:
                 t = self._now_locked()
-                lost = [rid for rid in self.scn.robots if rid not in self._alive]
-                for rid in self.gt.brake(t, lost):
-                    self.gt.note(t, "watchdog_stop", robot=rid)
-                self._check_silent(t)
+                self._reconcile_tokens(t)
+                silent = self.dog.period(self.gt, t)
                 poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
+            for rid in silent:
+                limit = self.dog.period_s * SILENT_PERIODS
+                log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
             for rid, pose in poses.items():
                 self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
             self._take_telemetry()
             if ended:
                 break
+            if t >= next_checkpoint_s:
+                self.write_checkpoint()
+                next_checkpoint_s = t + CHECKPOINT_EVERY_S
         if stop.is_set():
+            self.write_checkpoint()  # an interrupted run can still be resumed
             return None
         time.sleep(TELEMETRY_GRACE_S)
         self._take_telemetry()
@@ -288,19 +342,90 @@ class WorldProcess:
             self.gt.note(self.gt.duration_s, "run_end")
             return self.gt.record()
 
-    def _check_silent(self, t: float) -> None:
-        """A live agent that has sent no command for ``SILENT_PERIODS`` periods (since T = 0
-        or its last command) starts a silent spell: one warning and one count per spell."""
-        limit = SILENT_PERIODS * self.scn.period_s
-        for rid in self.scn.robots:
-            quiet = rid in self._alive and t - self._last_cmd_s.get(rid, 0.0) > limit
-            if quiet and rid not in self._silent:
-                self._silent.add(rid)
-                self.silent_spells[rid] += 1
-                self.gt.note(t, "agent_silent", robot=rid)
-                log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
-            elif not quiet:
-                self._silent.discard(rid)
+    # -- checkpoints -----------------------------------------------------------------------
+
+    def write_checkpoint(self) -> None:
+        """The whole state, encoded under the lock, written beside and renamed over the file."""
+        if self._checkpoint_path is None or self._t0 is None:
+            return
+        t_start = time.perf_counter()
+        with self._lock:
+            shell = {
+                "clock": {"boot_id": _boot_id(), "t0_monotonic": self._t0,
+                          "t0_wall": self._t0_wall},
+                "chaos_events": list(self.chaos_events.values()),
+                "drops": dict(self.drops.counts),
+                "cpu_s": self._cpu_run_s(),
+                "emulator_first": self._emulator_first,
+                "resumes": self.resumes,
+            }  # fmt: skip
+            body = pack_checkpoint(checkpoint(self.gt, self.dog, shell, self._scenario_id))
+        try:
+            self.checkpoint_bytes = write_packed(self._checkpoint_path, body)
+        except OSError as exc:  # the run goes on; a kill now would lose more of it
+            self.drops.drop("checkpoint_unwritten", f"{self._checkpoint_path}: {exc}")
+            return
+        self.checkpoint_ms.append(1e3 * (time.perf_counter() - t_start))
+
+    def _load_checkpoint(self) -> Restored | None:
+        """The checkpoint to resume, None for a new run; CheckpointError if it cannot be."""
+        path = self._checkpoint_path
+        state = None if path is None else read_checkpoint(path)
+        if state is None:
+            return None
+        try:
+            return restore(self.gt.spec, state, self._scenario_id)
+        except CheckpointError as exc:
+            raise CheckpointError(f"{path}: {exc}") from None
+
+    def _resume(self, r: Restored) -> None:
+        """Continue the checkpoint's run: its T = 0, its record, its robots braked since."""
+        try:
+            sh = r.shell
+            clock = sh["clock"]
+            t0_wall = float(clock["t0_wall"])
+            if clock["boot_id"] is not None and clock["boot_id"] == _boot_id():
+                t0 = float(clock["t0_monotonic"])
+            else:
+                log.warning("checkpoint of another boot: true time from the wall clock")
+                t0 = time.monotonic() - (time.time() - t0_wall)
+            chaos = {(int(e["index"]), str(e["phase"])): dict(e) for e in sh["chaos_events"]}
+            drops = {str(k): int(n) for k, n in sh["drops"].items()}
+            cpu_s = float(sh["cpu_s"])
+            first = None if sh["emulator_first"] is None else tuple(sh["emulator_first"])
+            resumes = [{"from_s": float(e["from_s"]), "at_s": float(e["at_s"])}
+                       for e in sh["resumes"]]  # fmt: skip
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise CheckpointError(
+                f"{self._checkpoint_path}: shell: {type(exc).__name__}: {exc}"
+            ) from None
+        self.gt, self.dog = r.gt, r.watchdog
+        self._t0, self._t0_wall = t0, t0_wall
+        self.chaos_events, self._emulator_first = chaos, first  # type: ignore[assignment]
+        self.drops.counts.update(drops)
+        self._cpu_before_s, self._cpu_at_start_s = cpu_s, usage()[0]
+        from_s, now = self.gt.now_s, max(self._now_locked(), self.gt.now_s)
+        self.dog.resume(self.gt, now)
+        self.resumes = [*resumes, {"from_s": from_s, "at_s": now}]
+        self._reconcile_at_s = now + RESUME_TOKENS_PERIODS * self.scn.period_s
+        self._all_alive.set()
+        log.warning("resumed the run at T = %.2f s from its checkpoint of T = %.2f s (%s): "
+                    "robots braked in between", now, from_s, self._checkpoint_path)  # fmt: skip
+
+    def _reconcile_tokens(self, t: float) -> None:
+        """Resumed: an agent alive at the checkpoint whose token has not come back by now
+        was lost while the world was down."""
+        if self._reconcile_at_s is None or t < self._reconcile_at_s:
+            return
+        self._reconcile_at_s = None
+        for rid in sorted(self.dog.alive - self._seen):
+            if self.dog.liveness(rid, False, t) is not None:
+                self.gt.note(t, "robot_lost", robot=rid)
+                log.warning("robot %s is gone", rid)
+
+    def _cpu_run_s(self) -> float:
+        """This run's world CPU since T = 0, over every world process it had."""
+        return self._cpu_before_s + usage()[0] - self._cpu_at_start_s
 
     def metrics(self, rec: RunRecord) -> dict:
         """The metrics JSON of ``docs/metrics.md`` (shell "up"), plus ``processes`` (name ->
@@ -321,14 +446,19 @@ class WorldProcess:
         processes: dict[str, int] = {"world": os.getpid()}
         if self.emulator_pid is not None:
             processes["emulator"] = self.emulator_pid
-        runtime: dict[str, dict] = {
-            "world": {
-                "cpu_s": cpu_s,
-                "cpu_pct": 100.0 * (cpu_s - self._cpu_at_start_s) / duration,
-                "max_rss_mb": rss_mb,
-                "drops": dict(sorted(self.drops.counts.items())),
-            }
+        world: dict[str, Any] = {
+            "cpu_s": self._cpu_before_s + cpu_s,
+            "cpu_pct": 100.0 * self._cpu_run_s() / duration,
+            "max_rss_mb": rss_mb,
+            "drops": dict(sorted(self.drops.counts.items())),
         }
+        if self.checkpoint_ms:
+            world["checkpoints"] = {"writes": len(self.checkpoint_ms),
+                                    "last_bytes": self.checkpoint_bytes,
+                                    "ms": _pcts(self.checkpoint_ms)}  # fmt: skip
+        if self.resumes:
+            world["resumes"] = self.resumes
+        runtime: dict[str, dict] = {"world": world}
         em, first = self.final_emulator_stats(), self._emulator_first
         if em is not None:
             m["links"] = em["links"]  # as the sim shell's (network_emulator.link_stats)
@@ -348,8 +478,8 @@ class WorldProcess:
         for rid in scn.robots:
             reports, ticks = rec.telemetry.get(rid, []), rec.ticks.get(rid, [])
             runtime[rid] = {
-                "commands_before_start": self.early_commands[rid],
-                "silent_spells": self.silent_spells[rid],
+                "commands_before_start": self.dog.early_commands[rid],
+                "silent_spells": self.dog.silent_spells[rid],
                 "ticks_without_report": len(ticks) - len(reports),
             }
             if runtime[rid]["ticks_without_report"]:
