@@ -14,6 +14,7 @@ its ticks and extrapolated at the edges with the leader's recent real period.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
@@ -29,6 +30,12 @@ from synform.sim_world.world import World
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
 _TELEMETRY_FIELDS = tuple(f.name for f in fields(Telemetry))
+# A report more than this late for its tick is dropped (``telemetry_late``): older ticks
+# are final, so a checkpoint journals each of them once.
+SEAL_S = 1.0
+
+# How far a checkpoint's journal got: samples, events, and per robot sealed ticks, in order.
+Mark = dict[str, Any]
 
 
 def new_samples(spec: RunSpec) -> WorldSamples:
@@ -178,6 +185,8 @@ class GroundTruth:
         if tel.action == "no_pose":
             return None  # no core tick, no command: nothing to attach
         tick = self._ticks[rid].get((tel.epoch, tel.step))
+        if tick is not None and self.sealed(tick):  # a tick's record changes only this long
+            return "duplicate" if tick.telemetry is not None else "late"
         if tick is not None:
             tick.telemetry = tel
         elif len(self._early) < 1024:  # it overtook its command; bounded
@@ -234,64 +243,89 @@ class GroundTruth:
 
     # -- checkpoints (sim_world.checkpoint) -----------------------------------------------
 
-    def state(self) -> dict[str, Any]:
-        """Everything as plain values (lists, dicts, numbers, strings). The sample and event
-        lists are shared, not copied: encode the state before the ground truth changes."""
-        return {
+    def sealed(self, tick: _Tick) -> bool:
+        """A tick that can no longer change: it has its report, or is ``SEAL_S`` old."""
+        return tick.telemetry is not None or tick.t_true_s < self.now_s - SEAL_S
+
+    def state(self, mark: Mark) -> tuple[dict[str, Any], dict[str, Any], Mark]:
+        """The state as plain values, in two parts: what the record gained since ``mark``
+        and will never change again (samples, events, sealed ticks: a journal's next
+        chunk), and all the rest (small: poses, held commands, the ticks not sealed yet);
+        and the mark after the chunk. Costs what was added, not the run's length."""
+        smp = self.samples
+        n, m = mark["samples"], mark["events"]
+        ticks, sealed_to = {}, {}
+        for rid, by_key in self._ticks.items():
+            items = list(itertools.islice(by_key.items(), mark["ticks"].get(rid, 0), None))
+            k = 0
+            while k < len(items) and self.sealed(items[k][1]):
+                k += 1
+            ticks[rid] = [_tick_row(key, t) for key, t in items]
+            sealed_to[rid] = k
+        chunk = {
+            "samples": {
+                "t_s": smp.t_s[n:],
+                "poses": {rid: poses[n:] for rid, poses in smp.poses.items()},
+                "formation_error_m": {f: e[n:] for f, e in smp.formation_error_m.items()},
+            },
+            "events": self.events[m:],
+            "ticks": {rid: rows[: sealed_to[rid]] for rid, rows in ticks.items()},
+        }
+        head = {
             "now_s": self.now_s,
             "world": self.world.state(),
-            "samples": {
-                "t_s": self.samples.t_s,
-                "poses": self.samples.poses,
-                "formation_error_m": self.samples.formation_error_m,
-            },
-            "ticks": {
-                rid: [
-                    [ep, step, t.t_true_s, *t.pose, *t.command, _telemetry_row(t.telemetry)]
-                    for (ep, step), t in ticks.items()
-                ]
-                for rid, ticks in self._ticks.items()
-            },
+            "ticks": {rid: rows[sealed_to[rid] :] for rid, rows in ticks.items()},
             "last": {rid: list(last) for rid, last in self._last.items()},
             "epochs": {rid: [list(e) for e in eps] for rid, eps in self._epochs.items()},
             "early": [_telemetry_row(t) for t in self._early.values()],
             "watchdog_stops": sorted(self.watchdog_stops),
-            "events": self.events,
         }
+        after = {
+            "samples": len(smp.t_s),
+            "events": len(self.events),
+            "ticks": {rid: mark["ticks"].get(rid, 0) + k for rid, k in sealed_to.items()},
+        }
+        return chunk, head, after
 
     @classmethod
-    def from_state(cls, spec: RunSpec, s: dict[str, Any]) -> GroundTruth:
-        """The ground truth :meth:`state` described (malformed: KeyError, TypeError or
-        ValueError, which ``sim_world.checkpoint`` names)."""
+    def from_state(
+        cls, spec: RunSpec, chunks: Iterable[dict[str, Any]], head: dict[str, Any]
+    ) -> GroundTruth:
+        """The ground truth :meth:`state` described: its chunks in order, then the head
+        (malformed: KeyError, TypeError or ValueError, which ``sim_world.checkpoint`` names)."""
         gt = cls(spec)
-        gt.now_s = float(s["now_s"])
-        gt.world = World.from_state(s["world"])
-        smp = s["samples"]
-        gt.samples = WorldSamples(
-            t_s=[float(t) for t in smp["t_s"]],
-            poses={r: [_triple(p) for p in rows] for r, rows in smp["poses"].items()},
-            formation_error_m={
-                f: [float(e) for e in errs] for f, errs in smp["formation_error_m"].items()
-            },
-        )
-        gt._ticks = {
-            rid: {
-                (int(ep), int(step)): _Tick(
+        smp = gt.samples
+        for c in chunks:
+            s = c["samples"]
+            smp.t_s.extend(float(t) for t in s["t_s"])
+            for rid, poses in s["poses"].items():
+                smp.poses[rid].extend(_triple(p) for p in poses)
+            for f, errs in s["formation_error_m"].items():
+                smp.formation_error_m[f].extend(float(e) for e in errs)
+            gt.events.extend(dict(e) for e in c["events"])
+            gt._add_ticks(c["ticks"])
+        columns = [smp.t_s, *smp.poses.values(), *smp.formation_error_m.values()]
+        if len({len(c) for c in columns}) != 1:
+            raise ValueError("samples: columns of different lengths")
+        gt._add_ticks(head["ticks"])
+        gt.now_s = float(head["now_s"])
+        gt.world = World.from_state(head["world"])
+        gt._last = {rid: (int(ep), int(step)) for rid, (ep, step) in head["last"].items()}
+        gt._epochs = {
+            rid: [(int(ep), float(t)) for ep, t in eps] for rid, eps in head["epochs"].items()
+        }
+        early = [_telemetry(row) for row in head["early"]]
+        gt._early = {(t.robot, t.epoch, t.step): t for t in early if t is not None}
+        gt.watchdog_stops = set(head["watchdog_stops"])
+        return gt
+
+    def _add_ticks(self, ticks: dict[str, list]) -> None:
+        for rid, rows in ticks.items():
+            by_key = self._ticks[rid]
+            for ep, step, t, x, y, th, v, w, tel in rows:
+                by_key[(int(ep), int(step))] = _Tick(
                     float(t), _triple((x, y, th)), (float(v), float(w)), _telemetry(tel)
                 )
-                for ep, step, t, x, y, th, v, w, tel in rows
-            }
-            for rid, rows in s["ticks"].items()
-        }
-        gt._last = {rid: (int(ep), int(step)) for rid, (ep, step) in s["last"].items()}
-        gt._epochs = {
-            rid: [(int(ep), float(t)) for ep, t in eps] for rid, eps in s["epochs"].items()
-        }
-        early = [_telemetry(row) for row in s["early"]]
-        gt._early = {(t.robot, t.epoch, t.step): t for t in early if t is not None}
-        gt.watchdog_stops = set(s["watchdog_stops"])
-        gt.events = [dict(e) for e in s["events"]]
-        return gt
 
     def _row(self, tables: dict, rid: str, leader: str | None, step: int, t: _Tick) -> TickRecord:
         tel = t.telemetry
@@ -302,6 +336,10 @@ class GroundTruth:
             )
             phase = None if lt is None else t.t_true_s - lt
         return tick_record(rid, step, t.t_true_s, t.pose, t.command, tel, phase)
+
+
+def _tick_row(key: tuple[int, int], t: _Tick) -> list:
+    return [*key, t.t_true_s, *t.pose, *t.command, _telemetry_row(t.telemetry)]
 
 
 def _triple(p: Iterable[float]) -> tuple[float, float, float]:

@@ -13,17 +13,17 @@ import pytest
 from synform import assembly
 from synform.messages import CommandMsg, Telemetry
 from synform.scenario.loading import load_scenario, resolve_scenario
-from synform.sim_world.checkpoint import CheckpointError, checkpoint, restore
-from synform.sim_world.ground_truth import GroundTruth
+from synform.sim_world.checkpoint import Checkpointer, CheckpointError, Restored, restore
+from synform.sim_world.ground_truth import SEAL_S, GroundTruth
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.watchdog import Watchdog
 
-SPEC: RunSpec = assembly.run_spec(load_scenario(resolve_scenario("chaos_trio")))
+SPEC: RunSpec = assembly.run_spec(load_scenario(resolve_scenario("chaos_trio"), ["duration_s=30"]))
 ROBOTS = tuple(SPEC.order())
 PERIOD = SPEC.period_s
 SCN_ID = "chaos_trio@test"
-LOST = range(30, 45)  # periods in which f2's agent is gone; it returns with a new epoch
+LOST = range(38, 53)  # periods in which f2's agent is gone; it returns with a new epoch
 
 
 def _telemetry(rid: str, epoch: int, step: int, v: float, w: float) -> Telemetry:
@@ -77,51 +77,106 @@ def fresh() -> tuple[GroundTruth, Watchdog]:
     return gt, dog
 
 
-def through_file(gt: GroundTruth, dog: Watchdog, shell: dict | None = None) -> object:
-    """The checkpoint as a world process writes and reads it (msgpack)."""
-    body = msgpack.packb(checkpoint(gt, dog, shell or {}, SCN_ID), use_bin_type=True)
-    return msgpack.unpackb(body, raw=False)
+def _msgpack(obj: dict) -> object:
+    return msgpack.unpackb(msgpack.packb(obj, use_bin_type=True), raw=False)
+
+
+class Journal:
+    """Checkpoints as a world process keeps them: each chunk appended, the head replaced,
+    both through msgpack."""
+
+    def __init__(self) -> None:
+        self.cp = Checkpointer(SCN_ID)
+        self.chunks: list = []
+        self.head: object = None
+        self.sizes: list[tuple[int, int]] = []  # (chunk, head) bytes per checkpoint
+
+    def take(self, gt: GroundTruth, dog: Watchdog, shell: dict | None = None) -> None:
+        chunk, head = self.cp.take(gt, dog, shell or {})
+        self.sizes.append((len(msgpack.packb(chunk)), len(msgpack.packb(head))))
+        self.chunks.append(_msgpack(chunk))
+        self.head = _msgpack(head)
+
+    def restore(self) -> Restored:
+        return restore(SPEC, self.head, self.chunks, SCN_ID)
+
+
+def drive_checkpointed(gt: GroundTruth, dog: Watchdog, k0: int, k1: int, j: Journal) -> None:
+    """:func:`drive`, with a checkpoint after every tenth period (as the shell does, once
+    a second)."""
+    for k in range(k0, k1):
+        drive(gt, dog, k, k + 1)
+        if k % 10 == 9:
+            j.take(gt, dog)
 
 
 def _all(gt: GroundTruth, dog: Watchdog) -> str:
     """Everything the run leaves (the record, its metrics, the watchdog), exactly."""
     rec = gt.record()
     m = run_metrics(SPEC, "up", 0, gt.duration_s, rec.ticks, rec.samples, rec.counters)
-    return repr((rec, m, dog.state(), gt.watchdog_stops))
+    return repr((rec, m, dog.state(), gt.watchdog_stops, gt.now_s, gt.world.state()))
 
 
 def test_a_checkpoint_round_trips_exactly() -> None:
     gt, dog = fresh()
-    drive(gt, dog, 0, 60)
+    j = Journal()
+    drive_checkpointed(gt, dog, 0, 59, j)
     shell = {"chaos_events": [{"index": 3, "phase": "start"}], "cpu_s": 1.5}
-    r = restore(SPEC, through_file(gt, dog, shell), SCN_ID)
+    j.take(gt, dog, shell)
+    r = j.restore()
     assert r.shell == shell
-    again = msgpack.packb(checkpoint(r.gt, r.watchdog, r.shell, SCN_ID), use_bin_type=True)
-    assert again == msgpack.packb(checkpoint(gt, dog, shell, SCN_ID), use_bin_type=True)
     assert _all(r.gt, r.watchdog) == _all(gt, dog)
+    assert (r.checkpointer.chunks, r.checkpointer.mark) == (j.cp.chunks, j.cp.mark)
 
 
-@pytest.mark.parametrize("at", [1, 32, 40, 60, 200])
-def test_a_restored_world_continues_exactly_as_one_that_never_stopped(at: int) -> None:
-    """Checkpoint after ``at`` periods (before f2's absence, while the watchdog brakes it,
-    once it stands, after it returned and after a chaos note), restore, continue to the end
-    of the run: identical to an uninterrupted run."""
-    end = int(SPEC.duration_s / PERIOD) + 1
+END = int(SPEC.duration_s / PERIOD) + 1
+
+
+@pytest.mark.parametrize("killed_at", [5, 41, 50, 61, 200, END])
+def test_a_restored_world_continues_exactly_as_one_that_never_stopped(killed_at: int) -> None:
+    """A world killed after ``killed_at`` periods (before its first checkpoint, while the
+    watchdog brakes f2, once it stands, after it returned, after a chaos note, at the end),
+    restored from its last checkpoint and driven on from there to the end of the run leaves
+    exactly what an uninterrupted, never checkpointed run leaves."""
     whole, whole_dog = fresh()
-    drive(whole, whole_dog, 0, end)
+    drive(whole, whole_dog, 0, END)
     gt, dog = fresh()
-    drive(gt, dog, 0, at)
-    r = restore(SPEC, through_file(gt, dog), SCN_ID)
-    drive(r.gt, r.watchdog, at, end)
-    assert r.gt.ended and whole.ended
-    assert _all(r.gt, r.watchdog) == _all(whole, whole_dog)
-    assert any(e["event"] == "watchdog_stop" for e in r.gt.events)  # f2's, while lost
+    j = Journal()
+    drive_checkpointed(gt, dog, 0, killed_at, j)
+    if not j.chunks:  # killed before any checkpoint: a new run
+        gt, dog, last = *fresh(), -1
+    else:
+        r = j.restore()
+        gt, dog, last = r.gt, r.watchdog, 10 * len(j.chunks) - 1
+    drive(gt, dog, last + 1, END)
+    assert gt.ended and whole.ended
+    assert _all(gt, dog) == _all(whole, whole_dog)
+    assert any(e["event"] == "watchdog_stop" for e in gt.events)  # f2's, while lost
+
+
+def test_a_checkpoint_costs_what_changed_not_the_run_so_far() -> None:
+    gt, dog = fresh()
+    j = Journal()
+    drive_checkpointed(gt, dog, 0, END, j)
+    chunks, heads = zip(*j.sizes[1:-1], strict=True)  # a second of the run each
+    assert max(chunks) < 2 * min(chunks) and max(heads) < 2 * min(heads)
+    assert max(heads) < 4_000  # the ticks not sealed yet: this period's
+
+
+def test_a_report_too_late_or_twice_is_dropped() -> None:
+    gt, dog = fresh()
+    drive(gt, dog, 0, 1)
+    gt.command(CommandMsg("f1", 1, 1, 0.5, 0.0), 0.1)
+    gt.advance(0.1 + SEAL_S + PERIOD)
+    assert gt.telemetry(_telemetry("f1", 1, 1, 0.5, 0.0)) == "late"
+    assert gt.telemetry(_telemetry("f1", 1, 0, 0.5, 0.0)) == "duplicate"
 
 
 def test_a_world_back_from_an_outage_brakes_every_robot_in_between() -> None:
     gt, dog = fresh()
-    drive(gt, dog, 0, 20)
-    r = restore(SPEC, through_file(gt, dog), SCN_ID)
+    j = Journal()
+    drive_checkpointed(gt, dog, 0, 20, j)
+    r = j.restore()
     from_s = r.gt.now_s
     back_s = from_s + 2.05
     r.watchdog.resume(r.gt, back_s)
@@ -148,22 +203,26 @@ def test_a_world_back_from_an_outage_brakes_every_robot_in_between() -> None:
 
 def _corrupt(change) -> str:
     gt, dog = fresh()
-    drive(gt, dog, 0, 5)
-    state = through_file(gt, dog)
-    change(state)
+    j = Journal()
+    drive_checkpointed(gt, dog, 0, 20, j)
+    change(j.head, j.chunks)
     with pytest.raises(CheckpointError) as exc:
-        restore(SPEC, state, SCN_ID)
+        j.restore()
     return str(exc.value)
 
 
 def test_a_checkpoint_that_cannot_be_resumed_says_why() -> None:
-    assert "format: 0" in _corrupt(lambda s: s.update(format=0))
-    assert "run.scenario" in _corrupt(lambda s: s["run"].update(scenario="other"))
-    assert "run.robots" in _corrupt(lambda s: s["run"].update(robots=["leader"]))
-    assert "ground_truth: KeyError" in _corrupt(lambda s: s["ground_truth"].pop("ticks"))
-    bad_tick = lambda s: s["ground_truth"]["ticks"]["f1"][0].pop()  # noqa: E731
+    assert "format: 0" in _corrupt(lambda h, c: h.update(format=0))
+    assert "run.scenario" in _corrupt(lambda h, c: h["run"].update(scenario="other"))
+    assert "run.robots" in _corrupt(lambda h, c: h["run"].update(robots=["leader"]))
+    assert "journal.chunks" in _corrupt(lambda h, c: c.pop())
+    assert "journal.mark" in _corrupt(lambda h, c: c[0]["events"].pop())
+    assert "ground_truth: KeyError" in _corrupt(lambda h, c: h["ground_truth"].pop("ticks"))
+    bad_tick = lambda h, c: c[1]["ticks"]["f1"][0].pop()  # noqa: E731
     assert "ground_truth: ValueError" in _corrupt(bad_tick)
-    assert "watchdog: TypeError" in _corrupt(lambda s: s["watchdog"].update(alive=3))
-    assert "shell: a map" in _corrupt(lambda s: s.update(shell=[]))
+    short = lambda h, c: c[0]["samples"]["t_s"].pop()  # noqa: E731
+    assert "samples: columns of different lengths" in _corrupt(short)
+    assert "watchdog: TypeError" in _corrupt(lambda h, c: h["watchdog"].update(alive=3))
+    assert "shell: a map" in _corrupt(lambda h, c: h.update(shell=[]))
     with pytest.raises(CheckpointError, match="a map expected"):
-        restore(SPEC, [1, 2], SCN_ID)
+        restore(SPEC, [1, 2], [], SCN_ID)

@@ -15,7 +15,6 @@ from synform.cli.common import (
     run_dir_option,
 )
 from synform.cli.runtime_common import EXIT_RUNTIME, client_options, runtime_errors, setup_logging
-from synform.observe.checkpoint_file import remove_checkpoint
 from synform.observe.run_folder import CHECKPOINT, write_json, write_run
 from synform.observe.summary import goal_failures, summary_table
 from synform.runtime.connect import join_fleet, process_overlay
@@ -46,8 +45,8 @@ from synform.sim_world.checkpoint import CheckpointError
 @file_option(
     "--checkpoint",
     "checkpoint_path",
-    f"Checkpoint the run here and resume it from here if it exists (default: "
-    f"RUN_DIR/{CHECKPOINT} with --out, else none).",
+    f"Checkpoint the run here (and a journal beside it, .log) and resume it from here if "
+    f"it exists (default: RUN_DIR/{CHECKPOINT} with --out, else none).",
 )
 @click.option(
     "--require-settle",
@@ -99,8 +98,8 @@ def world(
         write_json(json_path, metrics)
     if out_dir is not None:
         write_run(out_dir, scn, metrics, rec.ticks, rec.samples, rec.events)
-    if checkpoint_path is not None:  # the run is complete: nothing left to resume
-        remove_checkpoint(checkpoint_path)
+    if proc.files is not None:  # the run is complete: nothing left to resume
+        proc.files.remove()
     failures = goal_failures(metrics, rec.events) if require_settle else []
     if failures:
         fail(f"--require-settle: the run missed its goal: {'; '.join(failures)}", EXIT_RUNTIME)

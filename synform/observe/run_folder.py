@@ -6,8 +6,8 @@ RUN_DIR/ticks/<robot>.csv    one row per sampling instant (sim_world.records.Tic
 RUN_DIR/world.csv            ground truth every period: t_s, <id>_x, <id>_y, <id>_theta,
                              <follower>_formation_error_m
 RUN_DIR/events.jsonl         syn points, faults, process events (one JSON object a line)
-RUN_DIR/checkpoint.bin       the world's state while a run of ``synform world`` / ``up`` is
-                             going on (``synform.observe.checkpoint_file``), gone at its end
+RUN_DIR/checkpoint.bin, .log the world's checkpoint while a run of ``synform world`` /
+                             ``up`` goes on (``synform.observe.checkpoint_file``), gone at its end
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ from rich.console import Console
 from rich.live import Live
 
 from synform import assembly, wire
-from synform.observe.checkpoint_file import remove_checkpoint
+from synform.observe.checkpoint_file import CheckpointFiles
 from synform.observe.live_status import LiveStatus, runtime_table
 from synform.observe.run_folder import CHECKPOINT, write_json
 from synform.observe.summary import summary_table
@@ -133,7 +133,7 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         checkpoint = (out_dir or tmp) / CHECKPOINT
         if checkpoint.exists():
             err_console.print(f"synform up: a new run: removed {checkpoint}", highlight=False)
-            remove_checkpoint(checkpoint)
+        CheckpointFiles(checkpoint).remove()
         world_args += ["--out", str(out_dir)] if out_dir else ["--checkpoint", str(checkpoint)]
         sup.spawn("world", world_args + (["--await", "monitor"] if watched else []))
         for rid in scn.order():

@@ -45,12 +45,12 @@ import numpy as np
 
 from synform import assembly, wire
 from synform.messages import PoseMsg
-from synform.observe.checkpoint_file import pack_checkpoint, read_checkpoint, write_packed
+from synform.observe.checkpoint_file import CheckpointFiles, pack
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus
 from synform.scenario.schema import Scenario
-from synform.sim_world.checkpoint import CheckpointError, Restored, checkpoint, restore
+from synform.sim_world.checkpoint import Checkpointer, CheckpointError, Restored, restore
 from synform.sim_world.ground_truth import GroundTruth, RunRecord
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.recovery import fault_report
@@ -119,10 +119,10 @@ class WorldProcess:
         self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
         self._cpu_at_start_s = 0.0
         self._cpu_before_s = 0.0  # CPU of this run's earlier world processes
-        self._checkpoint_path = checkpoint_path
-        self._scenario_id = scenario_id(scn)
+        self.files = None if checkpoint_path is None else CheckpointFiles(checkpoint_path)
+        self._checkpointer = Checkpointer(scenario_id(scn))
         self.checkpoint_ms: list[float] = []  # encode and write, per checkpoint
-        self.checkpoint_bytes = 0  # the last one's size
+        self.checkpoint_bytes = 0  # written by the last one
         self.resumes: list[dict[str, float]] = []  # {from_s, at_s} per outage survived
         self._seen: set[str] = set()  # agents whose token this process has seen
         self._reconcile_at_s: float | None = None  # resumed: when unseen agents count as lost
@@ -346,7 +346,7 @@ class WorldProcess:
 
     def write_checkpoint(self) -> None:
         """The whole state, encoded under the lock, written beside and renamed over the file."""
-        if self._checkpoint_path is None or self._t0 is None:
+        if self.files is None or self._t0 is None:
             return
         t_start = time.perf_counter()
         with self._lock:
@@ -359,24 +359,25 @@ class WorldProcess:
                 "emulator_first": self._emulator_first,
                 "resumes": self.resumes,
             }  # fmt: skip
-            body = pack_checkpoint(checkpoint(self.gt, self.dog, shell, self._scenario_id))
+            chunk, head = self._checkpointer.take(self.gt, self.dog, shell)
+            chunk_bytes, head_bytes = pack(chunk), pack(head)
         try:
-            self.checkpoint_bytes = write_packed(self._checkpoint_path, body)
+            self.checkpoint_bytes = self.files.write(chunk_bytes, head_bytes)
         except OSError as exc:  # the run goes on; a kill now would lose more of it
-            self.drops.drop("checkpoint_unwritten", f"{self._checkpoint_path}: {exc}")
+            self.drops.drop("checkpoint_unwritten", f"{self.files.path}: {exc}")
             return
         self.checkpoint_ms.append(1e3 * (time.perf_counter() - t_start))
 
     def _load_checkpoint(self) -> Restored | None:
         """The checkpoint to resume, None for a new run; CheckpointError if it cannot be."""
-        path = self._checkpoint_path
-        state = None if path is None else read_checkpoint(path)
-        if state is None:
+        found = None if self.files is None else self.files.read()
+        if found is None:
             return None
+        head, chunks = found
         try:
-            return restore(self.gt.spec, state, self._scenario_id)
+            return restore(self.gt.spec, head, chunks, self._checkpointer.scenario_id)
         except CheckpointError as exc:
-            raise CheckpointError(f"{path}: {exc}") from None
+            raise CheckpointError(f"{self.files.path}: {exc}") from None
 
     def _resume(self, r: Restored) -> None:
         """Continue the checkpoint's run: its T = 0, its record, its robots braked since."""
@@ -396,10 +397,9 @@ class WorldProcess:
             resumes = [{"from_s": float(e["from_s"]), "at_s": float(e["at_s"])}
                        for e in sh["resumes"]]  # fmt: skip
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise CheckpointError(
-                f"{self._checkpoint_path}: shell: {type(exc).__name__}: {exc}"
-            ) from None
-        self.gt, self.dog = r.gt, r.watchdog
+            where = f"{self.files.path}: shell"
+            raise CheckpointError(f"{where}: {type(exc).__name__}: {exc}") from None
+        self.gt, self.dog, self._checkpointer = r.gt, r.watchdog, r.checkpointer
         self._t0, self._t0_wall = t0, t0_wall
         self.chaos_events, self._emulator_first = chaos, first  # type: ignore[assignment]
         self.drops.counts.update(drops)
@@ -410,7 +410,7 @@ class WorldProcess:
         self._reconcile_at_s = now + RESUME_TOKENS_PERIODS * self.scn.period_s
         self._all_alive.set()
         log.warning("resumed the run at T = %.2f s from its checkpoint of T = %.2f s (%s): "
-                    "robots braked in between", now, from_s, self._checkpoint_path)  # fmt: skip
+                    "robots braked in between", now, from_s, self.files.path)  # fmt: skip
 
     def _reconcile_tokens(self, t: float) -> None:
         """Resumed: an agent alive at the checkpoint whose token has not come back by now
