@@ -121,7 +121,8 @@ class WorldProcess:
         self._cpu_before_s = 0.0  # CPU of this run's earlier world processes
         self.files = None if checkpoint_path is None else CheckpointFiles(checkpoint_path)
         self._checkpointer = Checkpointer(scenario_id(scn))
-        self.checkpoint_ms: list[float] = []  # encode and write, per checkpoint
+        # Per checkpoint: the time it held the lock (taking and encoding), and in all.
+        self.checkpoint_ms: list[tuple[float, float]] = []
         self.checkpoint_bytes = 0  # written by the last one
         self.resumes: list[dict[str, float]] = []  # {from_s, at_s} per outage survived
         self._seen: set[str] = set()  # agents whose token this process has seen
@@ -361,12 +362,13 @@ class WorldProcess:
             }  # fmt: skip
             chunk, head = self._checkpointer.take(self.gt, self.dog, shell)
             chunk_bytes, head_bytes = pack(chunk), pack(head)
+        locked_ms = 1e3 * (time.perf_counter() - t_start)
         try:
             self.checkpoint_bytes = self.files.write(chunk_bytes, head_bytes)
         except OSError as exc:  # the run goes on; a kill now would lose more of it
             self.drops.drop("checkpoint_unwritten", f"{self.files.path}: {exc}")
             return
-        self.checkpoint_ms.append(1e3 * (time.perf_counter() - t_start))
+        self.checkpoint_ms.append((locked_ms, 1e3 * (time.perf_counter() - t_start)))
 
     def _load_checkpoint(self) -> Restored | None:
         """The checkpoint to resume, None for a new run; CheckpointError if it cannot be."""
@@ -453,9 +455,10 @@ class WorldProcess:
             "drops": dict(sorted(self.drops.counts.items())),
         }
         if self.checkpoint_ms:
-            world["checkpoints"] = {"writes": len(self.checkpoint_ms),
-                                    "last_bytes": self.checkpoint_bytes,
-                                    "ms": _pcts(self.checkpoint_ms)}  # fmt: skip
+            locked, total = zip(*self.checkpoint_ms, strict=True)
+            world["checkpoints"] = {"writes": len(total), "last_bytes": self.checkpoint_bytes,
+                                    "locked_ms": _pcts(list(locked)),
+                                    "ms": _pcts(list(total))}  # fmt: skip
         if self.resumes:
             world["resumes"] = self.resumes
         runtime: dict[str, dict] = {"world": world}
