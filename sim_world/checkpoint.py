@@ -44,8 +44,8 @@ class Checkpointer:
     def take(
         self, gt: GroundTruth, dog: Watchdog, shell: Mapping[str, Any]
     ) -> tuple[dict[str, Any], dict[str, Any]]:
-        """(the next journal chunk, the head) as plain values; lists are shared with
-        ``gt``: encode them before the world changes."""
+        """(the next journal chunk, the head) as plain values, copies or immutable: they
+        can be encoded while the world goes on."""
         chunk, head, self.mark = gt.state(self.mark)
         self.chunks += 1
         return chunk, {

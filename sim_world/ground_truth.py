@@ -14,8 +14,8 @@ its ticks and extrapolated at the edges with the leader's recent real period.
 
 from __future__ import annotations
 
-import itertools
 import math
+import operator
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -30,6 +30,7 @@ from synform.sim_world.world import World
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
 _TELEMETRY_FIELDS = tuple(f.name for f in fields(Telemetry))
+_telemetry_fields = operator.attrgetter(*_TELEMETRY_FIELDS)
 # A report more than this late for its tick is dropped (``telemetry_late``): older ticks
 # are final, so a checkpoint journals each of them once.
 SEAL_S = 1.0
@@ -106,6 +107,7 @@ class GroundTruth:
         self.samples = new_samples(spec)
         self._grid_n = grid_size(self.duration_s, spec.period_s)
         self._ticks: dict[str, dict[tuple[int, int], _Tick]] = {rid: {} for rid in spec.robots}
+        self._tick_keys: dict[str, list[tuple[int, int]]] = {rid: [] for rid in spec.robots}
         self._last: dict[str, tuple[int, int]] = {}  # (epoch, step) of the last command
         self._epochs: dict[str, list[tuple[int, float]]] = {rid: [] for rid in spec.robots}
         self._early: dict[tuple[str, int, int], Telemetry] = {}  # telemetry before its cmd
@@ -153,6 +155,7 @@ class GroundTruth:
             tick = _Tick(t_s, pose, (cmd.v_mps, cmd.w_radps))
             tick.telemetry = self._early.pop((rid, cmd.epoch, cmd.step), None)
             self._ticks[rid][(cmd.epoch, cmd.step)] = tick
+            self._tick_keys[rid].append((cmd.epoch, cmd.step))  # a key comes once (not stale)
         return None
 
     def brake(self, t_s: float, robots: Iterable[str]) -> list[str]:
@@ -251,12 +254,15 @@ class GroundTruth:
         """The state as plain values, in two parts: what the record gained since ``mark``
         and will never change again (samples, events, sealed ticks: a journal's next
         chunk), and all the rest (small: poses, held commands, the ticks not sealed yet);
-        and the mark after the chunk. Costs what was added, not the run's length."""
+        and the mark after the chunk. Costs what was added, not the run's length; shares
+        nothing that changes later (rows are new lists, reports and events immutable)."""
         smp = self.samples
         n, m = mark["samples"], mark["events"]
         ticks, sealed_to = {}, {}
         for rid, by_key in self._ticks.items():
-            items = list(itertools.islice(by_key.items(), mark["ticks"].get(rid, 0), None))
+            items = [
+                (key, by_key[key]) for key in self._tick_keys[rid][mark["ticks"].get(rid, 0) :]
+            ]
             k = 0
             while k < len(items) and self.sealed(items[k][1]):
                 k += 1
@@ -321,11 +327,13 @@ class GroundTruth:
 
     def _add_ticks(self, ticks: dict[str, list]) -> None:
         for rid, rows in ticks.items():
-            by_key = self._ticks[rid]
+            by_key, keys = self._ticks[rid], self._tick_keys[rid]
             for ep, step, t, x, y, th, v, w, tel in rows:
-                by_key[(int(ep), int(step))] = _Tick(
+                key = (int(ep), int(step))
+                by_key[key] = _Tick(
                     float(t), _triple((x, y, th)), (float(v), float(w)), _telemetry(tel)
                 )
+                keys.append(key)
 
     def _row(self, tables: dict, rid: str, leader: str | None, step: int, t: _Tick) -> TickRecord:
         tel = t.telemetry
@@ -347,11 +355,11 @@ def _triple(p: Iterable[float]) -> tuple[float, float, float]:
     return float(x), float(y), float(th)
 
 
-def _telemetry_row(tel: Telemetry | None) -> list | None:
-    return None if tel is None else [getattr(tel, n) for n in _TELEMETRY_FIELDS]
+def _telemetry_row(tel: Telemetry | None) -> tuple | None:
+    return None if tel is None else _telemetry_fields(tel)
 
 
-def _telemetry(row: list | None) -> Telemetry | None:
+def _telemetry(row: list | tuple | None) -> Telemetry | None:
     """A report from :func:`_telemetry_row`'s list, with the tuples the wire decoder makes."""
     if row is None:
         return None

@@ -28,7 +28,7 @@ _LEN = 8
 
 
 def pack(obj: dict[str, Any]) -> bytes:
-    """Encode a chunk or a head (under the world's lock: they share its lists)."""
+    """Encode a chunk or a head."""
     return msgpack.packb(obj, use_bin_type=True)
 
 

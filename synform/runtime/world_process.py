@@ -121,7 +121,8 @@ class WorldProcess:
         self._cpu_before_s = 0.0  # CPU of this run's earlier world processes
         self.files = None if checkpoint_path is None else CheckpointFiles(checkpoint_path)
         self._checkpointer = Checkpointer(scenario_id(scn))
-        # Per checkpoint: the time it held the lock (taking and encoding), and in all.
+        # Per checkpoint: how long it held the lock (wall, taking and encoding), and its CPU
+        # time in all (taking, encoding, writing).
         self.checkpoint_ms: list[tuple[float, float]] = []
         self.checkpoint_bytes = 0  # written by the last one
         self.resumes: list[dict[str, float]] = []  # {from_s, at_s} per outage survived
@@ -346,10 +347,11 @@ class WorldProcess:
     # -- checkpoints -----------------------------------------------------------------------
 
     def write_checkpoint(self) -> None:
-        """The whole state, encoded under the lock, written beside and renamed over the file."""
+        """The state: taken under the lock, encoded and written outside it (the journal's
+        chunk appended, the head renamed over the old one)."""
         if self.files is None or self._t0 is None:
             return
-        t_start = time.perf_counter()
+        t_start, cpu_start = time.perf_counter(), time.thread_time()
         with self._lock:
             shell = {
                 "clock": {"boot_id": _boot_id(), "t0_monotonic": self._t0,
@@ -358,17 +360,17 @@ class WorldProcess:
                 "drops": dict(self.drops.counts),
                 "cpu_s": self._cpu_run_s(),
                 "emulator_first": self._emulator_first,
-                "resumes": self.resumes,
+                "resumes": list(self.resumes),
             }  # fmt: skip
             chunk, head = self._checkpointer.take(self.gt, self.dog, shell)
-            chunk_bytes, head_bytes = pack(chunk), pack(head)
         locked_ms = 1e3 * (time.perf_counter() - t_start)
+        chunk_bytes, head_bytes = pack(chunk), pack(head)  # nothing in them changes now
         try:
             self.checkpoint_bytes = self.files.write(chunk_bytes, head_bytes)
         except OSError as exc:  # the run goes on; a kill now would lose more of it
             self.drops.drop("checkpoint_unwritten", f"{self.files.path}: {exc}")
             return
-        self.checkpoint_ms.append((locked_ms, 1e3 * (time.perf_counter() - t_start)))
+        self.checkpoint_ms.append((locked_ms, 1e3 * (time.thread_time() - cpu_start)))
 
     def _load_checkpoint(self) -> Restored | None:
         """The checkpoint to resume, None for a new run; CheckpointError if it cannot be."""
@@ -455,10 +457,10 @@ class WorldProcess:
             "drops": dict(sorted(self.drops.counts.items())),
         }
         if self.checkpoint_ms:
-            locked, total = zip(*self.checkpoint_ms, strict=True)
-            world["checkpoints"] = {"writes": len(total), "last_bytes": self.checkpoint_bytes,
+            locked, cpu = zip(*self.checkpoint_ms, strict=True)
+            world["checkpoints"] = {"writes": len(cpu), "last_bytes": self.checkpoint_bytes,
                                     "locked_ms": _pcts(list(locked)),
-                                    "ms": _pcts(list(total))}  # fmt: skip
+                                    "cpu_ms": _pcts(list(cpu))}  # fmt: skip
         if self.resumes:
             world["resumes"] = self.resumes
         runtime: dict[str, dict] = {"world": world}

@@ -182,6 +182,8 @@ def _summary(metrics: dict, n_agents: int) -> dict:
         "emulator_msgs_per_s": delivered / duration_s,
         "emulator_delivery_error_ms": em.get("delivery_error_ms"),
         "world_cpu_pct": runtime["world"]["cpu_pct"],
+        # Its checkpoints, once a second: lock held (wall) and CPU ms, bytes (docs/reliability.md).
+        "world_checkpoints": runtime["world"].get("checkpoints"),
         "formation_held": bool(metrics["all_settled"]),
         "formation_settle_time_s": metrics["formation_settle_time_s"],
         "formation_error_steady_rms_m_max": max(steady) if steady else None,
