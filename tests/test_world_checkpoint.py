@@ -41,7 +41,8 @@ def _telemetry(rid: str, epoch: int, step: int, v: float, w: float) -> Telemetry
 def drive(gt: GroundTruth, dog: Watchdog, k0: int, k1: int) -> None:
     """Periods ``k0`` to ``k1`` of a world process's life, as its shell drives the core:
     the period's decisions and poses, then every live agent's command (its report before
-    it every seventh period: reports may overtake commands), liveness changes of f2."""
+    it every seventh period: reports may overtake commands), liveness changes of f2, a
+    chaos note, a report without a command."""
     for k in range(k0, k1):
         t = k * PERIOD
         if k == LOST.start and dog.liveness("f2", False, t):
@@ -53,6 +54,8 @@ def drive(gt: GroundTruth, dog: Watchdog, k0: int, k1: int) -> None:
             gt.pose(rid, t)
         if k == 50:
             gt.note(t, "chaos_start", fault="kill", target="f1", index=3)
+        if k == 20:  # a report whose command never comes (it stays waiting for it)
+            gt.telemetry(_telemetry("f1", 1, 10_000, 0.0, 0.0))
         for i, rid in enumerate(ROBOTS):
             if rid == "f2" and k in LOST:
                 continue
@@ -114,7 +117,8 @@ def _all(gt: GroundTruth, dog: Watchdog) -> str:
     """Everything the run leaves (the record, its metrics, the watchdog), exactly."""
     rec = gt.record()
     m = run_metrics(SPEC, "up", 0, gt.duration_s, rec.ticks, rec.samples, rec.counters)
-    return repr((rec, m, dog.state(), gt.watchdog_stops, gt.now_s, gt.world.state()))
+    whole_state = gt.state({"samples": 0, "events": 0, "ticks": {}})
+    return repr((rec, m, dog.state(), whole_state))
 
 
 def test_a_checkpoint_round_trips_exactly() -> None:
