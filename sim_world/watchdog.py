@@ -92,6 +92,15 @@ class Watchdog:
         gt.note(t_s, "world_resumed", from_s=from_s)
         self.last_cmd_s = dict.fromkeys(self.robots, t_s)
 
+    def lost_while_down(self, gt: GroundTruth, seen: set[str], t_s: float) -> list[str]:
+        """After :meth:`resume`: the agents alive at the checkpoint whose tokens have not
+        shown up since (``seen``, by ``t_s``) were lost while the world was down."""
+        gone = sorted(self.alive - seen)
+        for rid in gone:
+            self.liveness(rid, False, t_s)
+            gt.note(t_s, "robot_lost", robot=rid)
+        return gone
+
     # -- checkpoints (sim_world.checkpoint) -----------------------------------------------
 
     def state(self) -> dict[str, Any]:

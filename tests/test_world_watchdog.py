@@ -53,3 +53,15 @@ def test_a_silent_agent_is_counted_once_per_spell() -> None:
     dog.early("a")
     dog.early("nobody")  # an unknown id grows nothing
     assert dog.early_commands == {"a": 1, "b": 0}
+
+
+def test_after_an_outage_an_agent_whose_token_did_not_come_back_is_lost() -> None:
+    gt, dog = _world()
+    dog.resume(gt, 2.0)  # both braked from 0 s (the last instant known) to 2 s
+    assert gt.world.command("a") == gt.world.command("b") == (0.0, 0.0)
+    assert dog.lost_while_down(gt, {"b"}, 2.3) == ["a"]
+    assert dog.alive == {"b"}
+    assert [(e["event"], e.get("robot")) for e in gt.events if e["t_s"] >= 2.0] == [
+        ("world_resumed", None), ("robot_lost", "a"),
+    ]  # fmt: skip
+    assert dog.period(gt, 2.4) == []  # silences count from the return, and a is not silent

@@ -112,6 +112,7 @@ class WorldProcess:
         self._lock = threading.Lock()
         self._t0: float | None = None  # monotonic time of T = 0
         self._t0_wall = 0.0  # the wall clock's time of T = 0
+        self._boot_id = _boot_id()
         self._awaited = set(awaited)
         self._all_alive = threading.Event()
         self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
@@ -354,7 +355,7 @@ class WorldProcess:
         t_start, cpu_start = time.perf_counter(), time.thread_time()
         with self._lock:
             shell = {
-                "clock": {"boot_id": _boot_id(), "t0_monotonic": self._t0,
+                "clock": {"boot_id": self._boot_id, "t0_monotonic": self._t0,
                           "t0_wall": self._t0_wall},
                 "chaos_events": list(self.chaos_events.values()),
                 "drops": dict(self.drops.counts),
@@ -389,7 +390,7 @@ class WorldProcess:
             sh = r.shell
             clock = sh["clock"]
             t0_wall = float(clock["t0_wall"])
-            if clock["boot_id"] is not None and clock["boot_id"] == _boot_id():
+            if clock["boot_id"] is not None and clock["boot_id"] == self._boot_id:
                 t0 = float(clock["t0_monotonic"])
             else:
                 log.warning("checkpoint of another boot: true time from the wall clock")
@@ -422,10 +423,8 @@ class WorldProcess:
         if self._reconcile_at_s is None or t < self._reconcile_at_s:
             return
         self._reconcile_at_s = None
-        for rid in sorted(self.dog.alive - self._seen):
-            if self.dog.liveness(rid, False, t) is not None:
-                self.gt.note(t, "robot_lost", robot=rid)
-                log.warning("robot %s is gone", rid)
+        for rid in self.dog.lost_while_down(self.gt, self._seen, t):
+            log.warning("robot %s is gone", rid)
 
     def _cpu_run_s(self) -> float:
         """This run's world CPU since T = 0, over every world process it had."""
