@@ -4,6 +4,7 @@ robot in between, and a checkpoint that cannot be resumed is refused naming why.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 
@@ -136,14 +137,20 @@ def test_a_checkpoint_round_trips_exactly() -> None:
 END = int(SPEC.duration_s / PERIOD) + 1
 
 
+@functools.cache
+def _uninterrupted() -> str:
+    gt, dog = fresh()
+    drive(gt, dog, 0, END)
+    assert gt.ended
+    return _all(gt, dog)
+
+
 @pytest.mark.parametrize("killed_at", [5, 41, 50, 61, 200, END])
 def test_a_restored_world_continues_exactly_as_one_that_never_stopped(killed_at: int) -> None:
     """A world killed after ``killed_at`` periods (before its first checkpoint, while the
     watchdog brakes f2, once it stands, after it returned, after a chaos note, at the end),
     restored from its last checkpoint and driven on from there to the end of the run leaves
     exactly what an uninterrupted, never checkpointed run leaves."""
-    whole, whole_dog = fresh()
-    drive(whole, whole_dog, 0, END)
     gt, dog = fresh()
     j = Journal()
     drive_checkpointed(gt, dog, 0, killed_at, j)
@@ -153,8 +160,8 @@ def test_a_restored_world_continues_exactly_as_one_that_never_stopped(killed_at:
         r = j.restore()
         gt, dog, last = r.gt, r.watchdog, 10 * len(j.chunks) - 1
     drive(gt, dog, last + 1, END)
-    assert gt.ended and whole.ended
-    assert _all(gt, dog) == _all(whole, whole_dog)
+    assert gt.ended
+    assert _all(gt, dog) == _uninterrupted()
     assert any(e["event"] == "watchdog_stop" for e in gt.events)  # f2's, while lost
 
 
