@@ -20,20 +20,26 @@ tests/syn_bounds.py), SETTLE_S for the transient (the scenario settles from star
 A recovery later than the run's end cannot be seen: the bound is asserted when it ends
 within the run.
 
-A checkpoint that cannot be resumed stops the world with a one-line error (exit 2).
+A world stopped (SIGTERM) mid-run and started again on its run folder resumes it too, and
+a checkpoint that cannot be resumed stops the world with a one-line error (exit 2).
 """
 
 from __future__ import annotations
 
 import csv
+import itertools
 import json
+import signal
+import threading
 from pathlib import Path
 
 import pytest
 from runtime_procs import Procs, synform
 from syn_bounds import instants_for
 
-from synform.runtime.transport import free_endpoint
+from synform import wire
+from synform.messages import CommandMsg
+from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.chaos_plan import load_plan
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim_world.ground_truth import SEAL_S
@@ -154,3 +160,64 @@ def test_a_checkpoint_that_cannot_be_resumed_is_refused(procs, tmp_path: Path) -
     assert world.returncode == 2, err
     assert f"--checkpoint: {bad}: corrupt (its digest does not match)" in " ".join(err.split())
     assert "Traceback" not in err
+
+
+SOLO = """
+name = "solo"
+duration_s = 3.0
+[robots.leader]
+reference = { v_mps = 1.0, w_radps = 0.0 }
+"""
+
+
+def test_a_world_stopped_mid_run_resumes_it_on_its_run_folder(procs, tmp_path: Path) -> None:
+    """We are the leader's agent: one command (1 m/s) at the start, then nothing. The world
+    is stopped at T ≥ 1 s and started again: the run goes on to its 3 s (or, if the restart
+    took longer than that, ends at once), the robot braked from the checkpoint's instant on
+    (at most a_max·δ slower per period), and still."""
+    path = tmp_path / "solo.toml"
+    path.write_text(SOLO)
+    ep, out = free_endpoint(), tmp_path / "run"
+    procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
+    world_cmd = synform("world", "--connect", ep, "--out", str(out))
+    world = procs.start(world_cmd)
+    with Bus.client([ep], timeout_s=60.0) as bus:
+        t_now = [0.0]
+        started = threading.Event()
+
+        def on_pose(key: str, payload: bytes) -> None:
+            t_now[0] = wire.decode_pose(payload).t_s
+            started.set()
+
+        bus.subscribe(wire.key_pose("demo", "leader"), on_pose)
+        bus.token(wire.key_alive("demo", "agent/leader"))
+        assert started.wait(60.0)
+        bus.publisher(wire.key_cmd("demo", "leader")).put(
+            wire.encode_cmd(CommandMsg("leader", 1, 0, 1.0, 0.0))
+        )
+        while t_now[0] < 1.0:  # the world's own true time, from its publications
+            assert world.poll() is None
+            started.clear()
+            assert started.wait(10.0)
+        world.send_signal(signal.SIGTERM)
+        _, err = world.communicate(timeout=60)
+        assert world.returncode == 0, err
+        assert (out / "checkpoint.bin").exists() and not (out / "metrics.json").exists()
+        again = procs.start(world_cmd)
+        _, err = again.communicate(timeout=60)
+    assert again.returncode == 0, err
+    assert "resumed the run at T = " in err
+    assert not (out / "checkpoint.bin").exists()
+    m = json.loads((out / "metrics.json").read_text())
+    (r,) = m["runtime"]["world"]["resumes"]
+    assert 1.0 <= r["from_s"] < r["at_s"]  # back after the run's end if its start was slow
+    assert m["robots"]["leader"]["ticks"] == 1  # the one command, kept from before the stop
+    world = list(csv.DictReader((out / "world.csv").open()))
+    assert [float(w["t_s"]) for w in world] == pytest.approx([0.1 * k for k in range(31)])
+    x = [float(w["leader_x"]) for w in world]
+    steps = [b - a for a, b in itertools.pairwise(x)]
+    k0 = int(r["from_s"] / 0.1)
+    assert steps[k0 - 1] == pytest.approx(0.1)  # 1 m/s up to the checkpoint
+    a_max = 5.0  # the default a_v_max_mps2
+    assert all(a - b <= a_max * 0.1 * 0.1 + 1e-9 for a, b in itertools.pairwise(steps))
+    assert steps[-1] == 0.0 and x[-1] < x[k0] + 0.2  # stopped within 1 m/s / a_max
