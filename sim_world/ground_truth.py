@@ -15,8 +15,10 @@ its ticks and extrapolated at the edges with the leader's recent real period.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +29,14 @@ from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.world import World
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
+_TELEMETRY_FIELDS = tuple(f.name for f in fields(Telemetry))
+_telemetry_fields = operator.attrgetter(*_TELEMETRY_FIELDS)
+# A report more than this late for its tick is dropped (``telemetry_late``): older ticks
+# are final, so a checkpoint journals each of them once.
+SEAL_S = 1.0
+
+# How far a checkpoint's journal got: samples, events, and per robot sealed ticks, in order.
+Mark = dict[str, Any]
 
 
 def new_samples(spec: RunSpec) -> WorldSamples:
@@ -97,6 +107,7 @@ class GroundTruth:
         self.samples = new_samples(spec)
         self._grid_n = grid_size(self.duration_s, spec.period_s)
         self._ticks: dict[str, dict[tuple[int, int], _Tick]] = {rid: {} for rid in spec.robots}
+        self._tick_keys: dict[str, list[tuple[int, int]]] = {rid: [] for rid in spec.robots}
         self._last: dict[str, tuple[int, int]] = {}  # (epoch, step) of the last command
         self._epochs: dict[str, list[tuple[int, float]]] = {rid: [] for rid in spec.robots}
         self._early: dict[tuple[str, int, int], Telemetry] = {}  # telemetry before its cmd
@@ -144,6 +155,7 @@ class GroundTruth:
             tick = _Tick(t_s, pose, (cmd.v_mps, cmd.w_radps))
             tick.telemetry = self._early.pop((rid, cmd.epoch, cmd.step), None)
             self._ticks[rid][(cmd.epoch, cmd.step)] = tick
+            self._tick_keys[rid].append((cmd.epoch, cmd.step))  # a key comes once (not stale)
         return None
 
     def brake(self, t_s: float, robots: Iterable[str]) -> list[str]:
@@ -176,6 +188,8 @@ class GroundTruth:
         if tel.action == "no_pose":
             return None  # no core tick, no command: nothing to attach
         tick = self._ticks[rid].get((tel.epoch, tel.step))
+        if tick is not None and self.sealed(tick):  # a tick's record changes only this long
+            return "duplicate" if tick.telemetry is not None else "late"
         if tick is not None:
             tick.telemetry = tel
         elif len(self._early) < 1024:  # it overtook its command; bounded
@@ -230,6 +244,97 @@ class GroundTruth:
         events = sorted([*self.events, *syn, *self.spec.fault_windows], key=lambda e: e["t_s"])
         return RunRecord(ticks, self.samples, counters, misses, reports, events)
 
+    # -- checkpoints (sim_world.checkpoint) -----------------------------------------------
+
+    def sealed(self, tick: _Tick) -> bool:
+        """A tick that can no longer change: it has its report, or is ``SEAL_S`` old."""
+        return tick.telemetry is not None or tick.t_true_s < self.now_s - SEAL_S
+
+    def state(self, mark: Mark) -> tuple[dict[str, Any], dict[str, Any], Mark]:
+        """The state as plain values, in two parts: what the record gained since ``mark``
+        and will never change again (samples, events, sealed ticks: a journal's next
+        chunk), and all the rest (small: poses, held commands, the ticks not sealed yet);
+        and the mark after the chunk. Costs what was added, not the run's length; shares
+        nothing that changes later (rows are new lists, reports and events immutable)."""
+        smp = self.samples
+        n, m = mark["samples"], mark["events"]
+        ticks, sealed_to = {}, {}
+        for rid, by_key in self._ticks.items():
+            items = [
+                (key, by_key[key]) for key in self._tick_keys[rid][mark["ticks"].get(rid, 0) :]
+            ]
+            k = 0
+            while k < len(items) and self.sealed(items[k][1]):
+                k += 1
+            ticks[rid] = [_tick_row(key, t) for key, t in items]
+            sealed_to[rid] = k
+        chunk = {
+            "samples": {
+                "t_s": smp.t_s[n:],
+                "poses": {rid: poses[n:] for rid, poses in smp.poses.items()},
+                "formation_error_m": {f: e[n:] for f, e in smp.formation_error_m.items()},
+            },
+            "events": self.events[m:],
+            "ticks": {rid: rows[: sealed_to[rid]] for rid, rows in ticks.items()},
+        }
+        head = {
+            "now_s": self.now_s,
+            "world": self.world.state(),
+            "ticks": {rid: rows[sealed_to[rid] :] for rid, rows in ticks.items()},
+            "last": {rid: list(last) for rid, last in self._last.items()},
+            "epochs": {rid: [list(e) for e in eps] for rid, eps in self._epochs.items()},
+            "early": [_telemetry_row(t) for t in self._early.values()],
+            "watchdog_stops": sorted(self.watchdog_stops),
+        }
+        after = {
+            "samples": len(smp.t_s),
+            "events": len(self.events),
+            "ticks": {rid: mark["ticks"].get(rid, 0) + k for rid, k in sealed_to.items()},
+        }
+        return chunk, head, after
+
+    @classmethod
+    def from_state(
+        cls, spec: RunSpec, chunks: Iterable[dict[str, Any]], head: dict[str, Any]
+    ) -> GroundTruth:
+        """The ground truth :meth:`state` described: its chunks in order, then the head
+        (malformed: KeyError, TypeError or ValueError, which ``sim_world.checkpoint`` names)."""
+        gt = cls(spec)
+        smp = gt.samples
+        for c in chunks:
+            s = c["samples"]
+            smp.t_s.extend(float(t) for t in s["t_s"])
+            for rid, poses in s["poses"].items():
+                smp.poses[rid].extend(_triple(p) for p in poses)
+            for f, errs in s["formation_error_m"].items():
+                smp.formation_error_m[f].extend(float(e) for e in errs)
+            gt.events.extend(dict(e) for e in c["events"])
+            gt._add_ticks(c["ticks"])
+        columns = [smp.t_s, *smp.poses.values(), *smp.formation_error_m.values()]
+        if len({len(c) for c in columns}) != 1:
+            raise ValueError("samples: columns of different lengths")
+        gt._add_ticks(head["ticks"])
+        gt.now_s = float(head["now_s"])
+        gt.world = World.from_state(head["world"])
+        gt._last = {rid: (int(ep), int(step)) for rid, (ep, step) in head["last"].items()}
+        gt._epochs = {
+            rid: [(int(ep), float(t)) for ep, t in eps] for rid, eps in head["epochs"].items()
+        }
+        early = [_telemetry(row) for row in head["early"]]
+        gt._early = {(t.robot, t.epoch, t.step): t for t in early if t is not None}
+        gt.watchdog_stops = set(head["watchdog_stops"])
+        return gt
+
+    def _add_ticks(self, ticks: dict[str, list]) -> None:
+        for rid, rows in ticks.items():
+            by_key, keys = self._ticks[rid], self._tick_keys[rid]
+            for ep, step, t, x, y, th, v, w, tel in rows:
+                key = (int(ep), int(step))
+                by_key[key] = _Tick(
+                    float(t), _triple((x, y, th)), (float(v), float(w)), _telemetry(tel)
+                )
+                keys.append(key)
+
     def _row(self, tables: dict, rid: str, leader: str | None, step: int, t: _Tick) -> TickRecord:
         tel = t.telemetry
         phase = None
@@ -239,3 +344,28 @@ class GroundTruth:
             )
             phase = None if lt is None else t.t_true_s - lt
         return tick_record(rid, step, t.t_true_s, t.pose, t.command, tel, phase)
+
+
+def _tick_row(key: tuple[int, int], t: _Tick) -> list:
+    return [*key, t.t_true_s, *t.pose, *t.command, _telemetry_row(t.telemetry)]
+
+
+def _triple(p: Iterable[float]) -> tuple[float, float, float]:
+    x, y, th = p
+    return float(x), float(y), float(th)
+
+
+def _telemetry_row(tel: Telemetry | None) -> tuple | None:
+    return None if tel is None else _telemetry_fields(tel)
+
+
+def _telemetry(row: list | tuple | None) -> Telemetry | None:
+    """A report from :func:`_telemetry_row`'s list, with the tuples the wire decoder makes."""
+    if row is None:
+        return None
+    d = dict(zip(_TELEMETRY_FIELDS, row, strict=True))
+    d["error"] = None if d["error"] is None else _triple(d["error"])
+    v, w = d["command"]
+    d["command"] = (float(v), float(w))
+    d["counters"] = {str(k): int(n) for k, n in d["counters"].items()}
+    return Telemetry(**d)
