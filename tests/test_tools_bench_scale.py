@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from synform.scenario.loading import scenario_from_dict
+from synform.tools.bench.scale import summarize_run
 from synform.tools.formation_gen import slots, to_toml, tree_scenario
 
 
@@ -86,3 +87,21 @@ def test_bench_scale_rejects_a_bad_size() -> None:
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert res.returncode == 2 and "--agents" in res.stderr
+
+
+def test_a_robot_that_never_reported_is_named_not_a_crash() -> None:
+    loop = {
+        "deadline_misses": 2, "skipped_ticks": 0, "loop_jitter_ms": {"p99": 1.5},
+        "tick_ms": {"p99": 3.0}, "pose_rtt_ms": {"p99": None},
+    }  # fmt: skip
+    robot = {"ticks": 100, "leader": None, "counters": {}}
+    robot |= {"steady_rms_m": None, "final_error_m": None}
+    metrics = {
+        "robots": {"leader": robot, "f1": {**robot, "ticks": 0, "leader": "leader"}},
+        "runtime": {"leader": loop, "f1": {"silent_spells": 1}, "world": {"cpu_pct": 3.0}},
+        "links": {}, "duration_s": 10.0, "period_s": 0.1, "all_settled": False,
+        "formation_settle_time_s": None, "settle_threshold_m": 0.1, "teardown": {"roles": {}},
+    }  # fmt: skip
+    got = summarize_run(metrics, 2)
+    assert got["agents_reporting"] == 1 and got["agents_silent"] == ["f1"]
+    assert got["deadline_misses"] == 2 and got["deadline_miss_rate"] == 0.02

@@ -145,10 +145,11 @@ def _usage(first: tuple, last: tuple, agents: list[str]) -> dict:
     }
 
 
-def _summary(metrics: dict, n_agents: int) -> dict:
+def summarize_run(metrics: dict, n_agents: int) -> dict:
     """The runtime and formation numbers of one ``up`` run's metrics JSON."""
     robots, runtime = metrics["robots"], metrics["runtime"]
-    agents = [r for r in robots if r in runtime]
+    # Those whose agent reported telemetry (docs/metrics.md: only they carry the loop's keys).
+    agents = [r for r in robots if "deadline_misses" in runtime.get(r, {})]
     ticks = sum(robots[r]["ticks"] for r in robots)
     misses = sum(runtime[r]["deadline_misses"] for r in agents)
     p99 = [runtime[r]["loop_jitter_ms"]["p99"] for r in agents]
@@ -164,6 +165,7 @@ def _summary(metrics: dict, n_agents: int) -> dict:
     pose_queries = sum(robots[r]["counters"].get("pose_queries", 0) for r in robots)
     return {
         "agents_reporting": len(agents),
+        "agents_silent": sorted(set(robots) - set(agents)),
         "ticks": ticks,
         "expected_ticks": int(n_agents * duration_s / metrics["period_s"]),
         "deadline_misses": misses,
@@ -259,7 +261,7 @@ def run(
         "tree_depth": depth,
         "rho_m_max": max(rhos) if rhos else None,
         "links": len(scn.links),
-        **_summary(metrics, n_agents),
+        **summarize_run(metrics, n_agents),
         "startup_s": None if watcher.ready_at is None else watcher.ready_at - started,
         "wall_s": wall_s,
         "up_exit_code": rc,  # non-zero: a process failed beside the world's finished run
