@@ -6,7 +6,7 @@ queryable (and the sim shell) executes. Parsing lives in
 from __future__ import annotations
 
 from bisect import bisect_right
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
 from synform.assembly.links import compiled_schedule
@@ -35,8 +35,17 @@ class FaultControl:
     are kept here, over each link's scenario schedule.
     """
 
-    def __init__(self, links: Mapping[tuple[str, str], Link], scn: Scenario):
+    def __init__(
+        self,
+        links: Mapping[tuple[str, str], Link],
+        scn: Scenario,
+        owned: Collection[tuple[str, str]] | None = None,
+    ):
+        """``owned``: the links this emulator shard carries (default: all). Commands are
+        checked and applied on every link alike, so each shard of a mesh answers a command
+        the same way; ``show`` and :meth:`stats` report the owned links only."""
         self.links = dict(links)
+        self.owned = set(self.links if owned is None else owned)
         self.network = scn.network
         self.period_s = scn.period_s
         self._base = {lk.name: scn.link_schedule(s, r) for (s, r), lk in self.links.items()}
@@ -83,7 +92,11 @@ class FaultControl:
                 "command": "show",
                 "message": f"show {cmd.pattern}: {', '.join(names)}",
                 "bound_s": [self.network.dmin_s, self.network.dmax_s],
-                "links": {link.name: self.describe(link, now_s) for link in matched},
+                "links": {
+                    link.name: self.describe(link, now_s)
+                    for key, link in self.links.items()
+                    if key in self.owned and link.name in names
+                },
             }
         if isinstance(cmd, ClearFaults):
             for link in matched:
@@ -128,4 +141,4 @@ class FaultControl:
 
     def stats(self) -> dict[str, dict]:
         """Per-link counters and delay histograms (what ``emulator/stats`` publishes)."""
-        return {link.name: link.stats.as_dict() for link in self.links.values()}
+        return {lk.name: lk.stats.as_dict() for k, lk in self.links.items() if k in self.owned}

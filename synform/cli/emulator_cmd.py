@@ -1,4 +1,6 @@
-"""``synform emulator``: the fleet's Zenoh router, delaying every link as the scenario says."""
+"""``synform emulator``: the fleet's Zenoh router, delaying every link as the scenario says;
+with ``--shard I/N --peer EP ...`` one of N such routers in a mesh, delaying the links into
+its own robots (``synform.assembly.shards``)."""
 
 from __future__ import annotations
 
@@ -7,7 +9,9 @@ from pathlib import Path
 
 import click
 
-from synform.cli.common import config_errors, load, set_option
+from synform import wire
+from synform.assembly.shards import ShardError, parse_shard
+from synform.cli.common import EXIT_CONFIG, config_errors, fail, load, set_option
 from synform.cli.runtime_common import runtime_errors, secrets_option, setup_logging
 from synform.runtime.connect import process_overlay
 from synform.runtime.emulator_router import EmulatorRouter
@@ -34,6 +38,19 @@ log = logging.getLogger("synform.emulator")
     help=f"Endpoint the router listens on (repeatable; default {DEFAULT_ENDPOINT}); "
     "every other process connects to one of them.",
 )
+@click.option(
+    "--shard",
+    default="1/1",
+    show_default=True,
+    help="I/N: this router is shard I of N emulator routers in a mesh; it delays the links "
+    'into its own robots (docs/network.md, "Several emulator routers").',
+)
+@click.option(
+    "--peer",
+    "peers",
+    multiple=True,
+    help="Endpoint of another shard's router to connect to (repeatable).",
+)
 @secrets_option
 @config_errors
 @runtime_errors
@@ -41,12 +58,19 @@ def emulator(
     scenario: str | None,
     overrides: tuple[str, ...],
     endpoints: tuple[str, ...],
+    shard: str,
+    peers: tuple[str, ...],
     secrets_dir: Path | None,
 ) -> None:
     """Run the emulator router for SCENARIO until SIGINT/SIGTERM."""
+    try:
+        index, count = parse_shard(shard)
+    except ShardError as exc:
+        fail(str(exc), EXIT_CONFIG)
     tune_process()
     die_with_parent()
-    setup_logging("emulator")
+    name = wire.emulator_name(index, count)
+    setup_logging(name)
     scn = load(scenario, overrides)
     overlay = process_overlay(secrets_dir, ROUTER)
     if overlay is not None:
@@ -54,12 +78,14 @@ def emulator(
         check_router_overlay(scn, overlay, secrets_dir)
     stop = stop_on_signals()
     listen = [check_endpoint(e) for e in endpoints or (DEFAULT_ENDPOINT,)]
-    with Bus.router(listen, overlay) as bus:
-        router = EmulatorRouter(bus, scn)
+    with Bus.router(listen, overlay, [check_endpoint(e) for e in peers]) as bus:
+        router = EmulatorRouter(bus, scn, shard=(index, count))
         log.info(
-            "listening on %s: fleet %s, %d links, %s",
+            "listening on %s%s: fleet %s, %d of %d links, %s",
             ", ".join(listen),
+            f" as shard {index}/{count}, peers {', '.join(peers) or 'none'}" if count > 1 else "",
             scn.fleet,
+            len(router.faults.owned),
             len(scn.links),
             "no credentials" if overlay is None else f"credentials and ACL from {secrets_dir}",
         )

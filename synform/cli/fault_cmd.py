@@ -2,8 +2,10 @@
 
 The words after the options are joined back into one command line (``shlex.join``) and
 sent to the emulator's ``emulator/faults`` queryable, which checks it completely and
-applies it, or refuses it and changes nothing. Exit codes: 0 applied (or shown), 2 refused
-(one line with the reason), 1 no emulator answered.
+applies it, or refuses it and changes nothing. In a mesh of emulator shards every shard
+answers (each checks and applies the command alike): ``show`` joins the links each one
+delays. Exit codes: 0 applied (or shown), 2 refused (one line with the reason), 1 no
+emulator answered.
 """
 
 from __future__ import annotations
@@ -79,9 +81,12 @@ def _send(opts: dict, words: list[str]) -> None:
     if not replies:
         fail(f"no emulator answered on {key} at {endpoint} within {timeout_s:g} s", EXIT_RUNTIME)
     try:
-        reply = wire.decode_fault_reply(replies[0][1])
+        decoded = [wire.decode_fault_reply(payload) for _, payload in replies]
     except wire.WireError as exc:
         fail(f"{key}: malformed reply ({exc})", EXIT_RUNTIME)
+    reply = next((r for r in decoded if not r["ok"]), decoded[0])
+    if reply["ok"] and reply["command"] == "show":
+        reply["links"] = {k: v for r in decoded for k, v in r["links"].items()}
     if opts["json"]:
         console.print_json(json.dumps(reply))
     if not reply["ok"]:

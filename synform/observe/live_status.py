@@ -23,7 +23,7 @@ class LiveStatus:
         self.robots = robots
         self.alive: set[str] = set()
         self._last: dict[str, Telemetry] = {}
-        self._emulator: dict | None = None
+        self._emulator: dict[str, dict] = {}  # the last stats of each emulator shard
         self._lock = threading.Lock()
         self.bad_reports = 0
 
@@ -53,7 +53,7 @@ class LiveStatus:
             self.bad_reports += 1
             return
         with self._lock:
-            self._emulator = stats
+            self._emulator[stats["shard"]] = stats
 
     def line(self) -> str:
         """One line for logs: each robot's step, action and error as it sees it."""
@@ -79,7 +79,7 @@ class LiveStatus:
         with self._lock:
             last = dict(self._last)
             alive = set(self.alive)
-            em = self._emulator
+            em = wire.merge_emulator_stats(self._emulator) if self._emulator else None
         for rid in self.robots:
             tel = last.get(rid)
             up = "yes" if f"agent/{rid}" in alive else "no"

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 from synform import assembly, wire
 from synform.assembly.fault_control import FaultControl
+from synform.assembly.shards import owned_links
 from synform.network_emulator.link_models import Link
 from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import usage
@@ -49,23 +50,31 @@ class _Route:
 
 
 class EmulatorRouter:
-    def __init__(self, bus: Bus, scn: Scenario, seed: int | None = None) -> None:
+    def __init__(
+        self, bus: Bus, scn: Scenario, seed: int | None = None, shard: tuple[int, int] = (1, 1)
+    ) -> None:
+        """``shard``: ``(I, N)``, this router's place in a mesh of ``N`` emulator routers
+        (``synform.assembly.shards``): it delays only the links into its own robots."""
         self.bus = bus
         self.scn = scn
         self.seed = scn.seed if seed is None else seed
+        self.shard = shard
         fleet = scn.fleet
         self._t0 = time.monotonic()
         # Held for every transmit, fault command and stats read: a command takes effect for
         # the next message, and counters are read whole.
         self._lock = threading.Lock()
+        # Every link is built, so that each shard checks and applies a fault command alike;
+        # only the owned ones carry traffic.
         links = assembly.build_links(scn, self.seed)
-        self.faults = FaultControl(links, scn)
+        owned = owned_links(scn, *shard)
+        self.faults = FaultControl(links, scn, owned)
         self.fault_commands = {"applied": 0, "refused": 0}
         # Every robot of the scenario has an entry: a leaf's tx goes nowhere, but is no
         # unknown sender.
         self._routes: dict[str, list[_Route]] = {rid: [] for rid in scn.robots}
-        for (s, r), link in links.items():
-            route = _Route(link, bus.publisher(wire.key_rx(fleet, r, s)))
+        for s, r in owned:
+            route = _Route(links[s, r], bus.publisher(wire.key_rx(fleet, r, s)))
             self._routes[s].append(route)
         self.unknown_sender = 0  # tx from a robot the scenario does not have
         # No spinning before each delivery: with N robots there are ~10·N delivery instants
@@ -79,13 +88,20 @@ class EmulatorRouter:
         bus.queryable(wire.key_scenario(fleet), self._on_scenario_query)
         bus.responder(wire.key_emulator_stats(fleet), lambda _: self._stats_payload())
         bus.responder(wire.key_emulator_faults(fleet), self._on_fault_command)
-        bus.subscribe(wire.key_tx(fleet, "**"), self._on_tx)
+        if shard[1] == 1:
+            bus.subscribe(wire.key_tx(fleet, "**"), self._on_tx)
+        else:
+            # A shard subscribes only the senders of its own links: across the mesh a tx
+            # travels to the shards that delay it and nowhere else (unknown senders are
+            # then never seen, so never counted).
+            for sender in sorted({s for s, _ in owned}):
+                bus.subscribe(wire.key_tx(fleet, sender), self._on_tx)
         self._started = False
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(
             f"{wire.key_prefix(fleet)}/world/pose/*", self._on_world_pose
         )
-        bus.token(wire.key_alive(fleet, "emulator"))
+        bus.token(wire.key_alive(fleet, wire.emulator_name(*shard)))
 
     def _now_s(self) -> float:
         return time.monotonic() - self._t0
@@ -152,6 +168,7 @@ class EmulatorRouter:
             log.warning("fault command %r %s", text, reply["message"])
         elif changed:
             log.info("fault command at %.3f s: %s", now_s, reply["message"])
+        if changed and self.shard[0] == 1:  # every shard applied it alike: one record
             event = {"t_s": now_s, "event": f"fault_{verb}", "command": text,
                      "message": reply["message"], "links": reply["links"]}  # fmt: skip
             self._events_pub.put(wire.encode_fault_event(event))
@@ -176,6 +193,7 @@ class EmulatorRouter:
             "pending": self.scheduler.pending,
             "lateness_ms": self.scheduler.lateness.summary_ms(),
             "fault_commands": dict(self.fault_commands),
+            "shard": wire.shard_text(*self.shard),
         }
 
     def _stats_payload(self) -> bytes:

@@ -90,10 +90,13 @@ def _scouting(router: bool) -> dict[str, Any]:
 _NO_SHM = {"shared_memory": {"enabled": False}}
 
 
-def router_config(listen: list[str]) -> dict[str, Any]:
+def router_config(listen: list[str], peers: list[str] | None = None) -> dict[str, Any]:
+    """A router listening on ``listen`` and connected to the routers at ``peers`` (a mesh:
+    Zenoh retries a peer until it answers, and again whenever the link drops)."""
     return {
         "mode": "router",
         "listen": {"endpoints": [check_endpoint(e) for e in listen]},
+        "connect": {"endpoints": [check_endpoint(e) for e in peers or []]},
         "scouting": _scouting(router=True),
         "transport": dict(_NO_SHM),
     }
@@ -203,11 +206,17 @@ class Bus:
     # -- opening ----------------------------------------------------------------------------
 
     @classmethod
-    def router(cls, listen: list[str], overlay: dict[str, Any] | None = None) -> Bus:
-        """A router session listening on ``listen`` (the emulator is the fleet's router);
-        ``overlay`` is merged into its config (credentials and access control)."""
+    def router(
+        cls,
+        listen: list[str],
+        overlay: dict[str, Any] | None = None,
+        peers: list[str] | None = None,
+    ) -> Bus:
+        """A router session listening on ``listen`` (the emulator is the fleet's router),
+        connected to the routers at ``peers``; ``overlay`` is merged into its config
+        (credentials and access control)."""
         _init_log()
-        cfg = json.dumps(merge_config(router_config(listen), overlay or {}))
+        cfg = json.dumps(merge_config(router_config(listen, peers), overlay or {}))
         try:
             return cls(zenoh.open(zenoh.Config.from_json5(cfg)))
         except zenoh.ZError as exc:
@@ -341,9 +350,15 @@ class Bus:
     def get(
         self, selector: str, timeout_s: float, payload: bytes | None = None
     ) -> list[tuple[str, bytes]]:
-        """Replies to one query (``payload``: the request a :meth:`responder` gets)."""
+        """Replies to one query (``payload``: the request a :meth:`responder` gets) from
+        every queryable that matches, unmerged: each shard of an emulator mesh answers on
+        the same key."""
         out = []
-        for reply in self._s.get(selector, timeout=timeout_s, payload=payload):
+        replies = self._s.get(
+            selector, timeout=timeout_s, payload=payload, target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+        )  # fmt: skip
+        for reply in replies:
             ok = reply.ok
             if ok is not None:
                 out.append((str(ok.key_expr), _payload(ok)))

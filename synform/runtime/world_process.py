@@ -101,8 +101,10 @@ class WorldProcess:
         bus.subscribe(wire.key_emulator_events(fleet), self._on_fault_event)
         bus.subscribe(wire.key_chaos(fleet), self._on_chaos)
         self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
-        self.emulator_stats: dict | None = None
-        self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
+        # The last stats of each emulator shard, and each one's first after T = 0
+        # (pid, true time, cpu_s): a restarted shard starts counting its CPU again.
+        self._emulator_by_shard: dict[str, dict] = {}
+        self._emulator_first: dict[str, tuple[int, float, float]] = {}
         self._cpu_at_start_s = 0.0
         # Misbehaviour per robot (docs/protocol.md, "What the world does with bad input").
         self.early_commands = dict.fromkeys(scn.robots, 0)  # commands before T = 0
@@ -184,9 +186,11 @@ class WorldProcess:
             self.drops.drop("emulator_stats_malformed", str(exc))
             return
         with self._lock:
-            self.emulator_stats = stats
-            if self._t0 is not None and self._emulator_first is None:
-                self._emulator_first = (self._now_locked(), stats["cpu_s"])
+            shard = stats["shard"]
+            self._emulator_by_shard[shard] = stats
+            first = self._emulator_first.get(shard)
+            if self._t0 is not None and (first is None or first[0] != stats["pid"]):
+                self._emulator_first[shard] = (stats["pid"], self._now_locked(), stats["cpu_s"])
 
     def _on_fault_event(self, key: str, payload: bytes) -> None:
         """A run-time fault change the emulator applied: an event of the run (at the true
@@ -201,11 +205,22 @@ class WorldProcess:
             self.gt.note(t, ev.pop("event"), **ev)
 
     def final_emulator_stats(self) -> dict | None:
-        """The emulator's stats now (asked for at the end), else the last ones published."""
+        """The emulator's stats now (asked for at the end), else the last ones published;
+        a mesh's shards merged (``wire.merge_emulator_stats``)."""
         for _, payload in self.bus.get(wire.key_emulator_stats(self.scn.fleet), timeout_s=2.0):
             self._on_emulator_stats("", payload)
         with self._lock:
-            return self.emulator_stats
+            by_shard = dict(self._emulator_by_shard)
+        return wire.merge_emulator_stats(by_shard) if by_shard else None
+
+    def _emulator_cpu_pct(self, em: dict, duration: float) -> float | None:
+        """The emulator's CPU (summed over shards) in % of a core since its first stats."""
+        pcts = [
+            100.0 * (em["shards"][shard]["cpu_s"] - cpu_s) / (duration - t_s)
+            for shard, (pid, t_s, cpu_s) in self._emulator_first.items()
+            if duration > t_s and em["shards"].get(shard, {}).get("pid") == pid
+        ]
+        return sum(pcts) if pcts else None
 
     def _on_chaos(self, key: str, payload: bytes) -> None:
         try:
@@ -329,22 +344,20 @@ class WorldProcess:
                 "drops": dict(sorted(self.drops.counts.items())),
             }
         }
-        em, first = self.final_emulator_stats(), self._emulator_first
+        em = self.final_emulator_stats()
         if em is not None:
             m["links"] = em["links"]  # as the sim shell's (network_emulator.link_stats)
             processes["emulator"] = em["pid"]
             runtime["emulator"] = {
                 "cpu_s": em["cpu_s"],
-                "cpu_pct": None,
+                "cpu_pct": self._emulator_cpu_pct(em, duration),
                 "max_rss_mb": em["rss_mb"],
                 "delivery_error_ms": em["lateness_ms"],
                 "relay": em["relay"],
                 "fault_commands": em["fault_commands"],
             }
-            if first is not None and duration > first[0]:
-                runtime["emulator"]["cpu_pct"] = (
-                    100.0 * (em["cpu_s"] - first[1]) / (duration - first[0])
-                )
+            if len(em["shards"]) > 1:
+                runtime["emulator"]["shards"] = em["shards"]
         for rid in scn.robots:
             reports, ticks = rec.telemetry.get(rid, []), rec.ticks.get(rid, [])
             runtime[rid] = {

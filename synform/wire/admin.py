@@ -4,6 +4,8 @@ and fault commands, replies and events.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping
 from typing import Any
 
 from synform.network_emulator.link_stats import LINK_COUNTERS, MAX_BINS
@@ -23,6 +25,7 @@ from synform.wire.fields import (
 )
 
 MAX_CLOCK_STEP_S = 1e6
+_SHARD = re.compile(r"^[1-9][0-9]{0,5}/[1-9][0-9]{0,5}$")
 
 
 def encode_clock_fault(robot: str, step_s: float, drift_ppm: float | None) -> bytes:
@@ -142,9 +145,13 @@ def decode_emulator_stats(payload: bytes) -> dict[str, Any]:
     """Validated: ``pid``, ``cpu_s``, ``rss_mb``, ``t_s`` (the emulator's run time),
     ``links`` ({"a->b": link stats of ``docs/network.md``}), ``relay`` ({"a->b":
     {"relayed", "refused"}}), ``unknown_sender``, ``pending``, ``lateness_ms``
-    ({"n", "p50", "p99", "max"}) and ``fault_commands`` ({"applied", "refused"})."""
+    ({"n", "p50", "p99", "max"}), ``fault_commands`` ({"applied", "refused"}) and
+    ``shard`` (``I/N``; ``1/1`` when absent)."""
     obj = _unpack(payload, "emulator_stats", MAX_STATS_BYTES)
     late = _map(obj, "lateness_ms", 8)
+    shard = field_text(obj, "shard", 16) if "shard" in obj else "1/1"
+    if not _SHARD.match(shard):
+        raise WireError(f"shard: expected I/N, got {shard!r}")
     return {
         "pid": field_int(obj, "pid", 0, 2**32),
         "cpu_s": field_float(obj, "cpu_s", 0.0, 1e9),
@@ -161,6 +168,43 @@ def decode_emulator_stats(payload: bytes) -> dict[str, Any]:
         "fault_commands": _nested(
             "fault_commands", _counts, _map(obj, "fault_commands", 2), ("applied", "refused")
         ),
+        "shard": shard,
+    }
+
+
+def merge_emulator_stats(by_shard: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
+    """The stats of a mesh's shards (decoded, by ``shard``) as one emulator's: links and
+    relay counters joined (each link is owned by one shard), CPU, memory and counters
+    summed, the delivery error the worst shard's (percentiles do not add up), fault
+    commands counted once (every shard applies each one). ``shards`` keeps each one's
+    pid, CPU, memory and delivery error."""
+    parts = [by_shard[k] for k in sorted(by_shard)]
+    late = [p["lateness_ms"] for p in parts]
+
+    def worst(q: str) -> float | None:
+        vals = [x[q] for x in late if x[q] is not None]
+        return max(vals) if vals else None
+
+    return {
+        "pid": parts[0]["pid"],
+        "cpu_s": sum(p["cpu_s"] for p in parts),
+        "rss_mb": sum(p["rss_mb"] for p in parts),
+        "t_s": max(p["t_s"] for p in parts),
+        "links": {k: v for p in parts for k, v in p["links"].items()},
+        "relay": {k: v for p in parts for k, v in p["relay"].items()},
+        "unknown_sender": sum(p["unknown_sender"] for p in parts),
+        "pending": sum(p["pending"] for p in parts),
+        "lateness_ms": {
+            "n": sum(x["n"] for x in late),
+            **{q: worst(q) for q in ("p50", "p99", "max")},
+        },
+        "fault_commands": {
+            k: max(p["fault_commands"][k] for p in parts) for k in ("applied", "refused")
+        },
+        "shard": parts[0]["shard"] if len(parts) == 1 else f"{len(parts)} shards",
+        "shards": {
+            p["shard"]: {k: p[k] for k in ("pid", "cpu_s", "rss_mb", "lateness_ms")} for p in parts
+        },
     }
 
 

@@ -61,8 +61,20 @@ def key_chaos(fleet: str) -> str:
     return f"{key_prefix(fleet)}/chaos/events"
 
 
+def emulator_name(index: int = 1, count: int = 1) -> str:
+    """The process name of emulator shard ``index`` of ``count``: ``emulator`` alone,
+    ``emulator-<index>`` in a mesh (its liveliness token, its log under ``up``)."""
+    return "emulator" if count == 1 else f"emulator-{index}"
+
+
+def shard_text(index: int, count: int) -> str:
+    """``I/N``: the ``shard`` field of an emulator's stats."""
+    return f"{index}/{count}"
+
+
 def key_alive(fleet: str, name: str) -> str:
-    """Liveliness token of one process: ``emulator``, ``world``, ``up`` or ``agent/<robot>``."""
+    """Liveliness token of one process: ``emulator`` (``emulator-<i>`` for shard i of a
+    mesh), ``world``, ``up`` or ``agent/<robot>``."""
     return f"{key_prefix(fleet)}/alive/{name}"
 
 

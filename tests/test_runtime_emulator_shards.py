@@ -1,0 +1,178 @@
+"""Two emulator routers in a mesh (``synform emulator --shard I/N --peer EP``): a link whose
+sender is connected to one shard and whose receiver to the other is delayed exactly once, by
+the receiver's shard, with the link's seeded delay draws; every copy arrives once and
+byte-identical wherever it is subscribed; stats and faults answer from every shard.
+
+It waits for conditions (both shards answering, every copy the model says must arrive),
+never for a time."""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from runtime_procs import synform
+from scipy import stats as sps
+
+from synform import assembly, wire
+from synform.assembly.shards import owned_links, robot_shards
+from synform.runtime.transport import Bus, free_endpoint
+from synform.scenario.loading import load_scenario
+
+N = 300
+WAIT_S = 60.0
+SEND_EVERY_S = 0.002
+MIN_S, MAX_S = 0.02, 0.1
+SCENARIO = f"""
+name = "mesh"
+seed = 7
+[network]
+dmin_s = 0.0
+dmax_s = {MAX_S}
+delay = {{ dist = "uniform", min_s = {MIN_S}, max_s = {MAX_S} }}
+[robots.leader]
+reference = {{ v_mps = 1.0, w_radps = 0.0 }}
+[robots.f1]
+pose = {{ x_m = -1.0 }}
+leader = "leader"
+rho_m = 1.0
+phi_deg = 0.0
+[robots.f2]
+pose = {{ x_m = -2.0 }}
+leader = "f1"
+rho_m = 1.0
+phi_deg = 0.0
+[robots.f3]
+pose = {{ x_m = -3.0 }}
+leader = "f2"
+rho_m = 1.0
+phi_deg = 0.0
+"""
+
+
+def _shards(procs, path: Path) -> list[str]:
+    eps = [free_endpoint(), free_endpoint()]
+    for i, ep in enumerate(eps):
+        other = eps[1 - i]
+        args = ["--scenario", str(path), "--listen", ep, "--shard", f"{i + 1}/2", "--peer", other]
+        procs.start(synform("emulator", *args))
+    return eps
+
+
+def _wait_for_shards(bus: Bus, n: int) -> list[dict]:
+    """Until ``n`` shards answer a stats query (also a barrier for this session's
+    declarations, as in ``runtime_procs.wait_for_emulator``); their stats."""
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        replies = bus.get(wire.key_emulator_stats("demo"), 1.0)
+        if len(replies) >= n:
+            return sorted((wire.decode_emulator_stats(p) for _, p in replies), key=str)
+        assert time.monotonic() < deadline, f"{len(replies)} of {n} shards answered"
+
+
+def test_assignment_is_by_receiver_in_depth_first_blocks(tmp_path: Path) -> None:
+    path = tmp_path / "mesh.toml"
+    path.write_text(SCENARIO)
+    scn = load_scenario(path)
+    assert robot_shards(scn, 2) == {"leader": 1, "f1": 1, "f2": 2, "f3": 2}
+    assert owned_links(scn, 1, 2) == [("leader", "f1")]
+    assert owned_links(scn, 2, 2) == [("f1", "f2"), ("f2", "f3")]
+    every = [link for i in (1, 2, 3) for link in owned_links(scn, i, 3)]
+    assert sorted(every) == sorted(scn.links)  # each link owned exactly once
+
+
+def test_a_link_across_the_mesh_is_delayed_once(procs, tmp_path: Path) -> None:
+    """f1 publishes at shard 1; f1->f2 is owned by shard 2 (f2's shard). Subscribers of
+    ``rx/f2/f1`` at both shards (the receiver's, and a monitor's at the sender's) get each
+    payload exactly once, byte-identical, never before the delay the seeded model draws
+    for it. The draws are the link's distribution: by the Dvoretzky-Kiefer-Wolfowitz
+    inequality, P(sup |F_N - F| > eps) <= 2 exp(-2 N eps^2), which is 1e-4 for
+    eps = sqrt(ln(2e4) / (2 N)) = 0.128 at N = 300 (the seed is fixed, so the check is
+    deterministic). A second shard relaying the link would show as a second copy."""
+    path = tmp_path / "mesh.toml"
+    path.write_text(SCENARIO)
+    scn = load_scenario(path)
+    rng = np.random.default_rng(3)
+    payloads = [k.to_bytes(4, "little") + os.urandom(int(rng.integers(1, 200))) for k in range(N)]
+    eps = _shards(procs, path)
+    got: dict[str, list[tuple[float, str, bytes]]] = {"at1": [], "at2": []}
+    lock = threading.Lock()
+
+    def on(where: str):
+        def cb(key: str, payload: bytes) -> None:
+            now = time.monotonic()
+            with lock:
+                got[where].append((now, key, payload))
+
+        return cb
+
+    sent_at: list[float] = []
+    with Bus.client([eps[0]], WAIT_S) as at1, Bus.client([eps[1]], WAIT_S) as at2:
+        at1.subscribe("synform/demo/rx/**", on("at1"))
+        at2.subscribe("synform/demo/rx/**", on("at2"))
+        pub = at1.publisher(wire.key_tx("demo", "f1"))
+        _wait_for_shards(at2, 2)
+        before = _wait_for_shards(at1, 2)
+        assert [s["shard"] for s in before] == ["1/2", "2/2"]
+        assert [sorted(s["links"]) for s in before] == [["leader->f1"], ["f1->f2", "f2->f3"]]
+        next_s = time.monotonic()
+        for p in payloads:
+            next_s += SEND_EVERY_S
+            time.sleep(max(0.0, next_s - time.monotonic()))
+            sent_at.append(time.monotonic())
+            pub.put(p)
+        deadline = time.monotonic() + WAIT_S
+        while any(len(g) < N for g in got.values()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(2 * MAX_S)  # a second copy would come within the delay bound
+        after = {s["shard"]: s for s in _wait_for_shards(at1, 2)}
+    for where, copies in got.items():
+        assert {k for _, k, _ in copies} == {"synform/demo/rx/f2/f1"}, where
+        assert Counter(p for _, _, p in copies) == Counter(payloads), where  # once, same bytes
+    link = assembly.build_links(scn, scn.seed)[("f1", "f2")]
+    due = {
+        p: at + sent_at[0]
+        for s, p in zip(sent_at, payloads, strict=True)
+        for at, _ in link.transmit(s - sent_at[0], p)
+    }
+    drawn = [due[p] - s for s, p in zip(sent_at, payloads, strict=True)]
+    dist = sps.uniform(loc=MIN_S, scale=MAX_S - MIN_S)
+    assert sps.kstest(drawn, dist.cdf).statistic < np.sqrt(np.log(2e4) / (2 * N))
+    for where, copies in got.items():
+        assert [p for t, _, p in copies if t < due[p] - 1e-3] == [], where
+    assert after["2/2"]["links"]["f1->f2"]["delivered"] == N
+    assert after["2/2"]["relay"]["f1->f2"] == {"relayed": N, "refused": 0}
+    merged = wire.merge_emulator_stats(after)
+    assert sorted(merged["links"]) == ["f1->f2", "f2->f3", "leader->f1"]
+    assert sorted(merged["shards"]) == ["1/2", "2/2"]
+
+
+def test_a_fault_command_reaches_every_shard(procs, tmp_path: Path) -> None:
+    path = tmp_path / "mesh.toml"
+    path.write_text(SCENARIO)
+    eps = _shards(procs, path)
+    with Bus.client([eps[0]], WAIT_S) as bus:
+        _wait_for_shards(bus, 2)
+    fault = procs.start(synform("fault", "--connect", eps[1], "--json", "set", "*", "loss=1"))
+    out, err = fault.communicate(timeout=WAIT_S)
+    assert fault.returncode == 0, err
+    show = procs.start(synform("fault", "--connect", eps[0], "--json", "show"))
+    out, err = show.communicate(timeout=WAIT_S)
+    assert show.returncode == 0, err
+    shown = json.loads(out)
+    assert sorted(shown["links"]) == ["f1->f2", "f2->f3", "leader->f1"]  # from both shards
+    assert all("loss" in d["overrides"] for d in shown["links"].values())
+
+
+@pytest.mark.parametrize("shard", ["0/2", "3/2", "2", "a/b", "1/0"])
+def test_a_bad_shard_is_refused_in_one_line(procs, shard: str) -> None:
+    em = procs.start(synform("emulator", "--shard", shard, "--listen", free_endpoint()))
+    _, err = em.communicate(timeout=WAIT_S)
+    assert em.returncode == 2, err
+    assert "--shard" in err and len(err.strip().splitlines()) == 1
