@@ -1,6 +1,7 @@
 """`synform up` end to end: paper §4.3 (every follower on the offset envelope,
-configs/paper_4_3_envelope.toml) as seven real processes over a real router, compared with
-`synform sim` on the same scenario and seed.
+configs/paper_4_3_envelope.toml) as seven real processes over a real router (and as eight
+over a mesh of two emulator shards, `--emulators 2`: the same tolerances hold), compared
+with `synform sim` on the same scenario and seed.
 
 Why the envelope: under Alg. 3 a follower controls only after its first syn point, a
 random instant (1/K² per instant, K = 11 here): a run long enough for every follower to
@@ -45,11 +46,15 @@ SCENARIO = "paper_4_3_envelope"
 DURATION_S = 30.0  # settled by 13.6 s, then the 10 s steady-state window
 
 
-def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path) -> None:
+@pytest.mark.parametrize("emulators", [1, 2])
+def test_paper_4_3_through_up_settles_and_agrees_with_sim(
+    procs, tmp_path: Path, emulators: int
+) -> None:
     out = tmp_path / "run"
     up = procs.start(
         synform("up", SCENARIO, "--duration", str(DURATION_S), "--listen", free_endpoint(),
-                "--json", str(tmp_path / "m.json"), "--out", str(out), "--quiet")
+                "--json", str(tmp_path / "m.json"), "--out", str(out), "--quiet",
+                "--emulators", str(emulators))
     )  # fmt: skip
     stdout, stderr = up.communicate(timeout=180)
     assert up.returncode == 0, stderr
@@ -62,8 +67,9 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(procs, tmp_path: Path)
 
     assert got["shell"] == "up" and ref["shell"] == "sim"
     assert got["seed"] == ref["seed"] and got["duration_s"] == ref["duration_s"]
-    assert set(got["processes"]) == {"emulator", "world", *scn.robots}
-    assert len(set(got["processes"].values())) == 7  # seven distinct OS processes
+    shards = ["emulator"] if emulators == 1 else [f"emulator-{i + 1}" for i in range(emulators)]
+    assert set(got["processes"]) == {*shards, "world", *scn.robots}
+    assert len(set(got["processes"].values())) == 6 + emulators  # distinct OS processes
     assert got["all_settled"] and ref["all_settled"], got["robots"]
     a_max = scn.controller.a_v_max_mps2
     for rid, m in got["robots"].items():

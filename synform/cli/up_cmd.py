@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from synform import wire
 from synform.cli.common import (
     config_errors,
     console,
@@ -96,6 +97,14 @@ from synform.scenario.loading import resolve_scenario
     "A chaos plan (TOML): process kills and restarts, clock steps, garbage floods "
     "during the run (docs/reliability.md).",
 )
+@click.option(
+    "--emulators",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Emulator routers: a mesh of this many shards, each robot's agent connected to its "
+    'own (docs/network.md, "Several emulator routers").',
+)
 @config_errors
 def up(
     scenario: str | None,
@@ -112,6 +121,7 @@ def up(
     secure: bool,
     secrets_dir: Path | None,
     chaos_path: Path | None,
+    emulators: int,
 ) -> None:
     """Run SCENARIO (a .toml path or a bundled name; default: default) as a distributed
     system: emulator router, world and one process per robot, over Zenoh, in real time."""
@@ -124,7 +134,8 @@ def up(
     plan = None
     if chaos_path is not None:
         try:
-            plan = load_plan(chaos_path, scn)
+            shards = tuple(wire.emulator_name(i, emulators) for i in range(1, emulators + 1))
+            plan = load_plan(chaos_path, scn, ("world", *shards))
         except ChaosError as exc:
             fail(f"--chaos: {exc}")
     if endpoint is None:  # two runs on one machine never clash
@@ -148,6 +159,7 @@ def up(
         secure=secure,
         secrets_dir=secrets_dir,
         plan=plan,
+        emulators=emulators,
     )
     try:
         code = run_fleet(run, console, err_console)

@@ -28,7 +28,6 @@ from synform import wire
 from synform.runtime.supervisor import Supervisor
 from synform.runtime.transport import Bus
 from synform.scenario.chaos_plan import (
-    PROCESS_TARGETS,
     ChaosPlan,
     ClockFault,
     Fault,
@@ -143,7 +142,7 @@ class ChaosRunner:
             if self._stop.wait(f.down_s):
                 return
             self.sup.respawn_later(f.target)
-            token = f.target if f.target in PROCESS_TARGETS else f"agent/{f.target}"
+            token = f"agent/{f.target}" if f.target in self.scn.robots else f.target
             while not self._stop.wait(POLL_S):
                 if self.is_alive(token):
                     if f.target == "world":  # a new run: its record starts here

@@ -1,7 +1,8 @@
 """``synform up``'s orchestration: the whole distributed system on this machine, one OS
 process each.
 
-emulator (the router) + world + one agent per robot, started as separate interpreters,
+emulator (the router; with ``emulators`` > 1 a mesh of that many shards, each robot's agent
+connected to its own shard) + world + one agent per robot, started as separate interpreters,
 watched through their liveliness tokens, shown live from their telemetry, and stopped
 cleanly at the end of the run, on Ctrl-C or SIGTERM, or when any of them dies (reported by
 name). The world writes the same metrics JSON and run folder as ``synform sim``.
@@ -28,13 +29,14 @@ from rich.console import Console
 from rich.live import Live
 
 from synform import assembly, wire
+from synform.assembly.shards import robot_shards
 from synform.observe.live_status import LiveStatus, runtime_table
 from synform.observe.run_folder import write_json
 from synform.observe.summary import summary_table
 from synform.observe.viewer import has_display, web_url
 from synform.runtime.chaos_injector import ChaosRunner
 from synform.runtime.connect import login_refused
-from synform.runtime.supervisor import EXIT_RUNTIME, Child, Supervisor
+from synform.runtime.supervisor import EXIT_RUNTIME, Child, Supervisor, is_emulator
 from synform.runtime.transport import Bus, TransportError, free_ports
 from synform.scenario.chaos_plan import ChaosPlan
 from synform.scenario.schema import Scenario
@@ -71,7 +73,7 @@ class FleetRun:
 
     scenario_path: Path  # the emulator's scenario file
     scenario: Scenario  # ``scenario_path`` with ``overrides``, validated
-    endpoint: str  # the router's listen endpoint
+    endpoint: str  # the router's listen endpoint (shard 1's in a mesh)
     overrides: list[str] = field(default_factory=list)
     json_path: Path | None = None
     out_dir: Path | None = None
@@ -82,6 +84,7 @@ class FleetRun:
     secure: bool = False
     secrets_dir: Path | None = None
     plan: ChaosPlan | None = None
+    emulators: int = 1  # emulator shards in the router mesh
 
 
 class FleetConfigError(ValueError):
@@ -122,8 +125,15 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
     code = EXIT_RUNTIME
     try:
         # Every child is spawned before this process opens a Zenoh session.
-        sup.spawn("emulator", ["emulator", "--scenario", str(run.scenario_path),
-                               *set_args, "--listen", endpoint, *logins])  # fmt: skip
+        shard_eps = shard_endpoints(endpoint, run.emulators)
+        for i, ep in enumerate(shard_eps, start=1):
+            mesh = [] if run.emulators == 1 else ["--shard", f"{i}/{run.emulators}"]
+            mesh += [a for peer in shard_eps if peer != ep for a in ("--peer", peer)]
+            em_args = ["emulator", "--scenario", str(run.scenario_path), *set_args]
+            sup.spawn(
+                wire.emulator_name(i, run.emulators), [*em_args, "--listen", ep, *mesh, *logins]
+            )
+        robot_ep = {rid: shard_eps[i - 1] for rid, i in robot_shards(scn, run.emulators).items()}
         if run.monitor and record_path is None and out_dir is not None:
             record_path = out_dir / "run.rrd"
         watched = run.monitor or record_path is not None
@@ -131,7 +141,8 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         world_args += ["--out", str(out_dir)] if out_dir else []
         sup.spawn("world", world_args + (["--await", "monitor"] if watched else []))
         for rid in scn.order():
-            sup.spawn(rid, ["agent", "--robot", rid, "--connect", endpoint, *fleet, *logins])
+            agent_args = ["agent", "--robot", rid, "--connect", robot_ep[rid], *fleet, *logins]
+            sup.spawn(rid, agent_args)
         viewer_url = None
         if watched:
             monitor_args, viewer_url = _monitor_args(run.monitor, record_path)
@@ -139,7 +150,7 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
             sup.spawn("monitor", monitor_cmd)
         code = _supervise(
             sup, scn, endpoint, stop, run.start_timeout_s, run.quiet, overlay, console, err_console,
-            viewer_url, run.plan,
+            viewer_url, run.plan, run.emulators,
         )  # fmt: skip
         if code == 0 and (dead := sup.unexpected_exit()) is not None:
             code = _error(err_console, _died(dead))  # lost before it was asked to stop
@@ -149,7 +160,9 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         stop_s = time.monotonic() - t0
         if fresh:
             shutil.rmtree(tmp / "secrets", ignore_errors=True)
-    teardown = sup.teardown(lambda name: "agent" if name in scn.robots else name)
+    teardown = sup.teardown(
+        lambda name: "agent" if name in scn.robots else "emulator" if is_emulator(name) else name
+    )
     err_console.print(f"synform up: {_teardown_line(teardown, stop_s)}", highlight=False)
     # Every child stopped by us must have stopped cleanly (SIGTERM before its handler was
     # installed counts as clean); the first failure was reported already. Once the world
@@ -175,6 +188,14 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
     if code == 0 or out_dir is not None:
         shutil.rmtree(tmp, ignore_errors=True)
     return code
+
+
+def shard_endpoints(endpoint: str, count: int) -> list[str]:
+    """``endpoint`` for shard 1 and a free port on the same host for each other shard."""
+    proto, _, rest = endpoint.partition("/")
+    host = rest.rpartition(":")[0]
+    bind = host.strip("[]")
+    return [endpoint, *(f"{proto}/{host}:{port}" for port in free_ports(count - 1, bind))]
 
 
 def _unclean(child: Child) -> str:
@@ -229,6 +250,7 @@ def _supervise(
     err_console: Console,
     viewer_url: str | None = None,
     plan: ChaosPlan | None = None,
+    emulators: int = 1,
 ) -> int:
     """Watch the run to its end (logged in with ``overlay``'s credentials); the exit code."""
     failed = sup.unexpected_exit
@@ -249,7 +271,8 @@ def _supervise(
             bus.subscribe(wire.key_telemetry(scn.fleet, "*"), status.on_telemetry)
             bus.subscribe(wire.key_emulator_stats(scn.fleet), status.on_emulator_stats)
         bus.token(wire.key_alive(scn.fleet, "up"))
-        want = {"emulator", "world", *(f"agent/{r}" for r in scn.robots)}
+        shards = (wire.emulator_name(i, emulators) for i in range(1, emulators + 1))
+        want = {*shards, "world", *(f"agent/{r}" for r in scn.robots)}
         if "monitor" in sup.children:
             want.add("monitor")
         deadline = time.monotonic() + start_timeout_s

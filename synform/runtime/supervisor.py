@@ -45,6 +45,11 @@ STRAGGLER_FACTOR = 3.0
 EXIT_RUNTIME = 1  # the run itself failed (a router unreachable, a process lost)
 
 
+def is_emulator(name: str) -> bool:
+    """The emulator, or a shard of a mesh of them (``emulator-<i>``)."""
+    return name == "emulator" or name.startswith("emulator-")
+
+
 @dataclass
 class Child:
     name: str
@@ -175,11 +180,13 @@ class Supervisor:
     def stop_all(self) -> None:
         """Agents first (their last commands still reach a live world, whose watchdog then
         brakes their robots), then the world and the monitor together (the monitor has seen
-        every agent's last report), the emulator last: it is the router every other
-        process's last messages and session close go through."""
-        self.stop([n for n in self.children if n not in ("world", "monitor", "emulator")])
+        every agent's last report), the emulator (every shard) last: it is the router every
+        other process's last messages and session close go through."""
+        self.stop(
+            [n for n in self.children if n not in ("world", "monitor") and not is_emulator(n)]
+        )
         self.stop(["world", "monitor"])
-        self.stop(["emulator"])
+        self.stop([n for n in self.children if is_emulator(n)])
 
     def teardown(self, role: Callable[[str], str]) -> dict[str, Any]:
         """Every stopped child's stop time and exit, and each ``role(name)``'s distribution."""

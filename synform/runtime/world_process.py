@@ -347,7 +347,13 @@ class WorldProcess:
         em = self.final_emulator_stats()
         if em is not None:
             m["links"] = em["links"]  # as the sim shell's (network_emulator.link_stats)
-            processes["emulator"] = em["pid"]
+            if len(em["shards"]) == 1:
+                processes["emulator"] = em["pid"]
+            else:  # one process per shard, named as it runs (``emulator-<i>``)
+                processes.pop("emulator", None)
+                for shard, part in em["shards"].items():
+                    index, count = (int(x) for x in shard.split("/"))
+                    processes[wire.emulator_name(index, count)] = part["pid"]
             runtime["emulator"] = {
                 "cpu_s": em["cpu_s"],
                 "cpu_pct": self._emulator_cpu_pct(em, duration),

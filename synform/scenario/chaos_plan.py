@@ -96,14 +96,17 @@ class ChaosPlan(_Strict):
     fault: Annotated[tuple[Fault, ...], Field(max_length=MAX_FAULTS)] = ()
 
 
-def check_plan(plan: ChaosPlan, scn: Scenario) -> ChaosPlan:
-    """Targets exist in ``scn``, faults lie within the run; faults come back sorted by time."""
+def check_plan(
+    plan: ChaosPlan, scn: Scenario, processes: tuple[str, ...] = PROCESS_TARGETS
+) -> ChaosPlan:
+    """Targets exist in ``scn`` (or are one of ``processes``: with a mesh of emulators,
+    its shards' names), faults lie within the run; faults come back sorted by time."""
     for i, f in enumerate(plan.fault):
         where = f"fault.{i}"
-        if isinstance(f, KillFault) and f.target not in (*scn.robots, *PROCESS_TARGETS):
+        if isinstance(f, KillFault) and f.target not in (*scn.robots, *processes):
             raise ChaosError(
                 f"{where}.target: {f.target!r} is not a robot of {scn.name!r} "
-                f"({', '.join(scn.robots)}) nor one of {', '.join(PROCESS_TARGETS)}"
+                f"({', '.join(scn.robots)}) nor one of {', '.join(processes)}"
             )
         if isinstance(f, ClockFault) and f.target not in scn.robots:
             raise ChaosError(f"{where}.target: {f.target!r} is not a robot of {scn.name!r}")
@@ -122,8 +125,10 @@ def plan_from_dict(raw: dict[str, Any]) -> ChaosPlan:
         raise ChaosError(msg) from None
 
 
-def load_plan(path: str | Path, scn: Scenario) -> ChaosPlan:
-    """Read and validate a plan file against the scenario it will run with."""
+def load_plan(
+    path: str | Path, scn: Scenario, processes: tuple[str, ...] = PROCESS_TARGETS
+) -> ChaosPlan:
+    """Read and validate a plan file against the scenario (and processes) it will run with."""
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
@@ -131,4 +136,4 @@ def load_plan(path: str | Path, scn: Scenario) -> ChaosPlan:
         raise ChaosError(f"{path}: no such file") from None
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ChaosError(f"{path}: not valid TOML ({exc})") from None
-    return check_plan(plan_from_dict(raw), scn)
+    return check_plan(plan_from_dict(raw), scn, processes)
