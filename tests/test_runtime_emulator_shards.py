@@ -24,6 +24,7 @@ from synform import assembly, wire
 from synform.assembly.shards import owned_links, robot_shards
 from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario
+from synform.security.credentials import load_overlay, write_secrets
 
 N = 300
 WAIT_S = 60.0
@@ -56,12 +57,13 @@ phi_deg = 0.0
 """
 
 
-def _shards(procs, path: Path) -> list[str]:
+def _shards(procs, path: Path, secrets: Path | None = None) -> list[str]:
     eps = [free_endpoint(), free_endpoint()]
+    login = [] if secrets is None else ["--secrets", str(secrets)]
     for i, ep in enumerate(eps):
         other = eps[1 - i]
         args = ["--scenario", str(path), "--listen", ep, "--shard", f"{i + 1}/2", "--peer", other]
-        procs.start(synform("emulator", *args))
+        procs.start(synform("emulator", *args, *login))
     return eps
 
 
@@ -151,6 +153,55 @@ def test_a_link_across_the_mesh_is_delayed_once(procs, tmp_path: Path) -> None:
     merged = wire.merge_emulator_stats(after)
     assert sorted(merged["links"]) == ["f1->f2", "f2->f3", "leader->f1"]
     assert sorted(merged["shards"]) == ["1/2", "2/2"]
+
+
+def test_a_secured_mesh_relays_across_shards_and_drops_forgeries(procs, tmp_path: Path) -> None:
+    """With ``--secrets`` the shards log in to each other (user ``emulator``, the ACL's peer
+    rule) and each enforces the ACL on its own clients: f1's messages at shard 1 reach f2
+    at shard 2 through shard 2's link; f2 forging f1's ``tx`` at shard 2, and f1 putting
+    on ``rx/f2/f1`` at shard 1 (skipping the delay), deliver nothing. The forgeries are
+    put first; after the last genuine copy, twice the delay bound is left for a wrong one."""
+    path = tmp_path / "mesh.toml"
+    path.write_text(SCENARIO)
+    scn = load_scenario(path)
+    secrets = tmp_path / "secrets"
+    write_secrets(scn, secrets)
+    eps = _shards(procs, path, secrets)
+    got: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def on(key: str, payload: bytes) -> None:
+        with lock:
+            got.append((key, payload))
+
+    f1_login, f2_login = (load_overlay(secrets, f"agent/{r}") for r in ("f1", "f2"))
+    with (
+        Bus.client([eps[0]], WAIT_S, overlay=f1_login) as f1,
+        Bus.client([eps[1]], WAIT_S, overlay=f2_login) as f2,
+    ):
+        f2.subscribe("synform/demo/rx/f2/**", on)
+        tx_f1, forged_rx = (
+            f1.publisher(wire.key_tx("demo", "f1")),
+            f1.publisher(wire.key_rx("demo", "f2", "f1")),
+        )
+        forged_tx = f2.publisher(wire.key_tx("demo", "f1"))
+        deadline = time.monotonic() + WAIT_S
+        while not got:  # the shards are up, meshed and hold f2's subscription
+            assert time.monotonic() < deadline, "nothing crossed the secured mesh"
+            tx_f1.put(b"probe")
+            time.sleep(0.05)
+        forged_tx.put(b"forged tx")
+        forged_rx.put(b"forged rx")
+        for k in range(20):
+            tx_f1.put(b"genuine %d" % k)
+        while len([p for _, p in got if p.startswith(b"genuine")]) < 20:
+            assert time.monotonic() < deadline, got
+            time.sleep(0.05)
+        time.sleep(2 * MAX_S)
+    assert {k for k, _ in got} == {"synform/demo/rx/f2/f1"}
+    genuine = Counter(p for _, p in got if p.startswith(b"genuine"))
+    assert genuine == Counter(b"genuine %d" % k for k in range(20))  # once each
+    assert [p for _, p in got if p.startswith(b"forged")] == []
 
 
 def test_a_fault_command_reaches_every_shard(procs, tmp_path: Path) -> None:

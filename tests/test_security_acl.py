@@ -20,6 +20,7 @@ from synform.security.credentials import (
     SecurityError,
     load_overlay,
     merge_config,
+    mesh_zids,
     router_overlay,
     secure_overlays,
     write_secrets,
@@ -88,12 +89,19 @@ def test_only_the_world_publishes_poses_and_nobody_but_the_router_publishes_rx(
 
 
 def test_the_acl_is_default_deny_with_one_subject_per_process(scn: Scenario) -> None:
-    acl = access_control(scn)
+    acl = access_control(scn, ["1abc"])
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
-    assert [s["usernames"] for s in acl["subjects"]] == [[p] for p in client_processes(scn)]
+    *users, mesh = acl["subjects"]
+    assert [s["usernames"] for s in users] == [[p] for p in (ROUTER, *client_processes(scn))]
+    assert mesh == {"id": "emulator-mesh", "zids": ["1abc"]}  # the shards a shard dials
     ids = [r["id"] for r in acl["rules"]]
     assert len(ids) == len(set(ids))
-    assert all(r["permission"] == "allow" and len(r["flows"]) == 1 for r in acl["rules"])
+    peer, *rules = acl["rules"]  # only another shard may do everything, both ways
+    assert peer["flows"] == ["ingress", "egress"] and peer["key_exprs"] == ["synform/lab/**"]
+    assert acl["policies"][0] == {
+        "id": ROUTER, "subjects": [ROUTER, "emulator-mesh"], "rules": [peer["id"]]
+    }  # fmt: skip
+    assert all(r["permission"] == "allow" and len(r["flows"]) == 1 for r in rules)
     every_key = {k for r in acl["rules"] for k in r["key_exprs"]}
     assert all(k.startswith("synform/lab/") for k in every_key)
 
@@ -107,7 +115,7 @@ def test_secrets_are_private_random_and_consistent(scn: Scenario, tmp_path: Path
         assert stat.S_IMODE(path.stat().st_mode) == 0o600, path
     lines = (out / DICTIONARY_FILE).read_text().splitlines()
     users = dict(line.split(":", 1) for line in lines)
-    assert list(users) == client_processes(scn)
+    assert list(users) == [ROUTER, *client_processes(scn)]  # the router logs in to peers
     assert len(set(users.values())) == len(users) and all(len(p) >= 43 for p in users.values())
     for process in client_processes(scn):
         usrpwd = load_overlay(out, process)["transport"]["auth"]["usrpwd"]
@@ -125,7 +133,8 @@ def test_the_router_overlay_points_at_its_dictionary_wherever_the_folder_is(
     router = load_overlay(tmp_path / "b", ROUTER)
     dictionary = Path(router["transport"]["auth"]["usrpwd"]["dictionary_file"])
     assert dictionary == (tmp_path / "b" / DICTIONARY_FILE).resolve()
-    assert router["access_control"] == access_control(scn)
+    password = router["transport"]["auth"]["usrpwd"]["password"]
+    assert router["access_control"] == access_control(scn, mesh_zids(password))
 
 
 def test_zenoh_accepts_every_generated_config_and_rejects_unknown_keys(
@@ -136,7 +145,7 @@ def test_zenoh_accepts_every_generated_config_and_rejects_unknown_keys(
     parse(router_config(ep, overlays[ROUTER]))
     for process in client_processes(scn):
         parse(client_config(ep, overlays[process]))
-    typo = router_overlay(scn, "usrpwd.txt")
+    typo = router_overlay(scn, "usrpwd.txt", "pw")
     typo["access_control"]["rules"][0]["flow"] = typo["access_control"]["rules"][0].pop("flows")
     with pytest.raises(zenoh.ZError, match="unknown field `flow`"):
         parse(router_config(ep, typo))

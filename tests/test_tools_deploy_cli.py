@@ -32,7 +32,7 @@ def test_secrets_are_written_private_and_never_printed(tmp_path: Path) -> None:
     res = synform("deploy", "secrets", "default", "--out", str(out))
     assert res.returncode == 0, res.stderr
     passwords = [line.split(":", 1)[1] for line in (out / "usrpwd.txt").read_text().splitlines()]
-    assert len(passwords) == 8  # world, monitor, up and five robots
+    assert len(passwords) == 9  # the router (for its mesh peers), world, monitor, up, five robots
     assert not any(p in res.stdout + res.stderr for p in passwords)
     assert "agent/f1" in res.stdout
     assert stat.S_IMODE((out / "agent" / "f1.json").stat().st_mode) == 0o600

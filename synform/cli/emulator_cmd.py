@@ -18,7 +18,7 @@ from synform.runtime.emulator_router import EmulatorRouter
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.transport import DEFAULT_ENDPOINT, Bus, check_endpoint
 from synform.security.acl import ROUTER
-from synform.security.credentials import check_router_overlay
+from synform.security.credentials import check_router_overlay, shard_overlay
 
 log = logging.getLogger("synform.emulator")
 
@@ -76,6 +76,8 @@ def emulator(
     if overlay is not None:
         assert secrets_dir is not None
         check_router_overlay(scn, overlay, secrets_dir)
+        if count > 1:
+            overlay = shard_overlay(overlay, index)
     stop = stop_on_signals()
     listen = [check_endpoint(e) for e in endpoints or (DEFAULT_ENDPOINT,)]
     with Bus.router(listen, overlay, [check_endpoint(e) for e in peers]) as bus:

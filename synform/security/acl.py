@@ -14,7 +14,16 @@ expressions under ``synform/<fleet>/`` (``docs/deployment.md``):
 - ``monitor`` (and ``up``, the supervisor) only read, and declare their own tokens
   ``alive/monitor`` and ``alive/up``.
 - ``emulator`` is the router: its own session is local to the router and not subject to
-  the ACL, so nobody else needs (or gets) a right to put on ``rx/**``.
+  the ACL, so nobody else needs (or gets) a right to put on ``rx/**``. In a mesh of
+  emulator shards each one also logs in to the others as ``emulator``: a peer router may
+  send and receive everything under the fleet prefix, since what it relays is what its own
+  ACL let its own clients do (each client is checked once, by the router it connects to).
+  Zenoh's login is one-way (the shard that dials presents its user; the one it dials does
+  not), so the dialling shard knows its peer by the peer's Zenoh id instead: each shard
+  runs with an id derived from the router's password (``credentials.mesh_zid``), and the
+  ``emulator-mesh`` subject lists them. A client that claims a shard's id while that
+  shard is down would match it too: the mesh trusts its shards' ids as it trusts their
+  endpoints.
 
 Facts the rules rest on (measured with zenoh 1.10; ``tests/test_security_zenoh.py``):
 a rule matches a message when the rule's key expression *includes* the message's key
@@ -34,6 +43,7 @@ of the scenario.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -145,11 +155,29 @@ def grants(scn: Scenario) -> dict[str, tuple[Grant, ...]]:
     return out
 
 
-def access_control(scn: Scenario) -> dict[str, Any]:
+def peer_rule(scn: Scenario) -> dict[str, Any]:
+    """What another emulator shard (user ``emulator``) may do: every message, both ways,
+    under the fleet prefix."""
+    kinds = sorted({m for flows in VERBS.values() for _, msgs in flows for m in msgs})
+    return {
+        "id": f"{ROUTER}:peer",
+        "permission": "allow",
+        "flows": ["ingress", "egress"],
+        "messages": kinds,
+        "key_exprs": [f"{wire.key_prefix(scn.fleet)}/**"],
+    }
+
+
+MESH = "emulator-mesh"  # the ACL subject of the shards a shard dials, by Zenoh id
+
+
+def access_control(scn: Scenario, mesh_zids: Sequence[str] = ()) -> dict[str, Any]:
     """The router's ``access_control`` section (Zenoh 1.x): default deny, one subject and
-    one policy per process, one allow rule per (process, verb, flow)."""
-    rules: list[dict[str, Any]] = []
-    policies: list[dict[str, Any]] = []
+    one policy per process, one allow rule per (process, verb, flow), and the peer rule
+    for the other shards of a mesh (by user, and by ``mesh_zids``)."""
+    rules: list[dict[str, Any]] = [peer_rule(scn)]
+    peers = [ROUTER, *([MESH] if mesh_zids else [])]
+    policies: list[dict[str, Any]] = [{"id": ROUTER, "subjects": peers, "rules": [rules[0]["id"]]}]
     for process, process_grants in grants(scn).items():
         ids = []
         for g in process_grants:
@@ -170,6 +198,7 @@ def access_control(scn: Scenario) -> dict[str, Any]:
         "enabled": True,
         "default_permission": "deny",
         "rules": rules,
-        "subjects": [{"id": p, "usernames": [p]} for p in client_processes(scn)],
+        "subjects": [{"id": p, "usernames": [p]} for p in (ROUTER, *client_processes(scn))]
+        + ([{"id": MESH, "zids": list(mesh_zids)}] if mesh_zids else []),
         "policies": policies,
     }

@@ -4,6 +4,7 @@ configuration overlay each process loads from it (``--secrets DIR``).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import secrets
@@ -24,11 +25,34 @@ class SecurityError(ValueError):
     """A secrets directory or file that cannot be used; the message is one line."""
 
 
-def router_overlay(scn: Scenario, dictionary_file: str | Path) -> dict[str, Any]:
+MAX_SHARDS = 64  # shards a secrets folder's access control knows by Zenoh id
+
+
+def mesh_zid(password: str, index: int) -> str:
+    """The Zenoh id of emulator shard ``index``: derived from the router's password, so
+    only the holders of the router's file know it before a shard reveals it (hex, no
+    leading zero, as Zenoh wants)."""
+    return "1" + hashlib.sha256(f"{password}/{index}".encode()).hexdigest()[:31]
+
+
+def mesh_zids(password: str) -> list[str]:
+    return [mesh_zid(password, i) for i in range(1, MAX_SHARDS + 1)]
+
+
+def router_overlay(scn: Scenario, dictionary_file: str | Path, password: str) -> dict[str, Any]:
+    """The router checks logins against ``dictionary_file`` and, as a shard of a mesh, logs
+    in to the other shards as ``emulator`` with ``password``."""
+    usrpwd = {"dictionary_file": str(dictionary_file), "user": ROUTER, "password": password}
     return {
-        "transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary_file)}}},
-        "access_control": access_control(scn),
+        "transport": {"auth": {"usrpwd": usrpwd}},
+        "access_control": access_control(scn, mesh_zids(password)),
     }
+
+
+def shard_overlay(overlay: Mapping[str, Any], index: int) -> dict[str, Any]:
+    """The router ``overlay`` for shard ``index`` of a mesh: with its Zenoh id."""
+    password = overlay["transport"]["auth"]["usrpwd"]["password"]
+    return {**overlay, "id": mesh_zid(password, index)}
 
 
 def client_overlay(process: str, password: str) -> dict[str, Any]:
@@ -76,8 +100,9 @@ def merge_config(base: Mapping[str, Any], overlay: Mapping[str, Any]) -> dict[st
 
 
 def new_passwords(scn: Scenario) -> dict[str, str]:
-    """A fresh random password for every client process (URL-safe: never a ``:``)."""
-    return {p: secrets.token_urlsafe(PASSWORD_BYTES) for p in client_processes(scn)}
+    """A fresh random password for every client process and for the router's logins to
+    the other shards of a mesh (URL-safe: never a ``:``)."""
+    return {p: secrets.token_urlsafe(PASSWORD_BYTES) for p in (ROUTER, *client_processes(scn))}
 
 
 def process_file(secrets_dir: Path, process: str) -> Path:
@@ -99,7 +124,7 @@ def write_secrets(scn: Scenario, secrets_dir: Path) -> dict[str, Path]:
     secrets_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
     _write_private(secrets_dir / DICTIONARY_FILE, "".join(f"{u}:{p}\n" for u, p in pw.items()))
     files = {ROUTER: process_file(secrets_dir, ROUTER)}
-    _write_private(files[ROUTER], _dumps(router_overlay(scn, DICTIONARY_FILE)))
+    _write_private(files[ROUTER], _dumps(router_overlay(scn, DICTIONARY_FILE, pw.pop(ROUTER))))
     for process, password in pw.items():
         files[process] = process_file(secrets_dir, process)
         _write_private(files[process], _dumps(client_overlay(process, password)))
@@ -172,7 +197,7 @@ def load_overlay(secrets_dir: Path, process: str) -> dict[str, Any]:
     usrpwd = _only(transport["auth"], {"usrpwd"}, f"{path}: transport.auth")["usrpwd"]
     where = f"{path}: transport.auth.usrpwd"
     if process == ROUTER:
-        _only(usrpwd, {"dictionary_file"}, where)
+        _only(usrpwd, {"dictionary_file", "user", "password"}, where)
         if not isinstance(root["access_control"], dict):
             raise SecurityError(f"{path}: access_control: expected a map")
         dictionary = secrets_dir / str(usrpwd["dictionary_file"])
@@ -191,7 +216,8 @@ def load_overlay(secrets_dir: Path, process: str) -> dict[str, Any]:
 def check_router_overlay(scn: Scenario, overlay: Mapping[str, Any], secrets_dir: Path) -> None:
     """The router's access control must be the one ``scn`` calls for: a folder made for
     another scenario (other robots, another fleet) would refuse the fleet's own puts."""
-    if overlay.get("access_control") != access_control(scn):
+    password = overlay.get("transport", {}).get("auth", {}).get("usrpwd", {}).get("password", "")
+    if overlay.get("access_control") != access_control(scn, mesh_zids(password)):
         raise SecurityError(
             f"{process_file(secrets_dir, ROUTER)}: access_control is not the one scenario "
             f"{scn.name!r} (fleet {scn.fleet!r}, robots {', '.join(scn.robots)}) needs: "
