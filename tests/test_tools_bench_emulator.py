@@ -7,12 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
-def test_bench_emulator_writes_json(tmp_path: Path) -> None:
+
+@pytest.mark.parametrize("shards", [1, 2])
+def test_bench_emulator_writes_json(tmp_path: Path, shards: int) -> None:
     out = tmp_path / "e.json"
     res = subprocess.run(
         [sys.executable, "-m", "synform", "bench", "emulator", "--rate", "500", "--duration",
-         "0.3", "--json", str(out)],
+         "0.3", "--shards", str(shards), "--json", str(out)],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
@@ -24,3 +27,6 @@ def test_bench_emulator_writes_json(tmp_path: Path) -> None:
     assert router["delivery_error_ms"]["n"] == 150
     assert {"p50_ms", "p99_ms", "max_ms"} <= set(router["end_to_end_error_ms"])
     assert sched["delivery_error_ms"]["p99"] is not None
+    assert router["shards"] == shards  # with 2: 250 msg/s on each shard's own link
+    if shards > 1:
+        assert sorted(router["per_shard"]) == ["1/2", "2/2"]

@@ -91,9 +91,20 @@ def sim(
     show_default=True,
     help="The link's constant delay [s].",
 )
+@click.option(
+    "--shards",
+    type=click.IntRange(1, 16),
+    default=1,
+    show_default=True,
+    help="Emulator routers in a mesh, sharing the rate (one link each).",
+)
 @json_option
 def emulator(
-    rates_hz: tuple[float, ...], duration_s: float, delay_s: float, json_path: Path | None
+    rates_hz: tuple[float, ...],
+    duration_s: float,
+    delay_s: float,
+    shards: int,
+    json_path: Path | None,
 ) -> None:
     """Delivery error (actual minus intended time) and msg/s of the emulator on loopback."""
     with console.status("emulator") as status:
@@ -102,6 +113,7 @@ def emulator(
             duration_s,
             delay_s,
             progress=lambda what: status.update(f"emulator: {what}"),
+            shards=shards,
         )
     _emit(result, json_path)
 

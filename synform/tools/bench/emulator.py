@@ -13,6 +13,14 @@ Two measurements per rate:
   -- arrival here minus (send time + delay), which adds both loopback hops; and the
   rates sent and received.
 
+With ``shards`` = S > 1 the router is a mesh of S ``synform emulator --shard i/S``
+processes and the formation a star of S followers, follower ``f<i>`` on shard i (each
+link owned by its own shard). ``tx/leader`` is published at shard 1 at rate / S, so the
+mesh delivers ``rate`` messages per second in total, each shard rate / S; each ``rx``
+is subscribed by its own session at its follower's shard, as an agent would be (shard
+i > 1 gets the ``tx`` over one router-to-router hop). ``delivery_error_ms`` is then the
+worst shard's, and ``shards`` lists each one's.
+
 Both processes read the same ``CLOCK_MONOTONIC``. The machine is shared: numbers vary.
 """
 
@@ -27,6 +35,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import IO
 
 from synform import wire
 from synform.runtime.connect import fetch_scenario
@@ -47,12 +56,19 @@ dmax_s = {delay_s!r}
 delay = {{ dist = "constant", delay_s = {delay_s!r} }}
 [robots.leader]
 reference = {{ v_mps = 1.0, w_radps = 0.0 }}
-[robots.f1]
-pose = {{ x_m = -1.0 }}
+"""
+FOLLOWER = """[robots.f{i}]
+pose = {{ x_m = -1.0, y_m = {y_m!r} }}
 leader = "leader"
 rho_m = 1.0
 phi_deg = 0.0
 """
+
+
+def scenario_text(delay_s: float, followers: int) -> str:
+    """A star of ``followers`` on a leader, every link of constant delay ``delay_s``."""
+    star = (FOLLOWER.format(i=i, y_m=float(i - 1)) for i in range(1, followers + 1))
+    return SCENARIO.format(delay_s=delay_s) + "".join(star)
 
 
 def _paced(rate_hz: float, duration_s: float, send: Callable[[int, float], None]) -> float:
@@ -91,7 +107,19 @@ def scheduler_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
     }
 
 
-def router_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
+def _start_shards(path: Path, shards: int, log: IO[str]) -> tuple[list[str], list]:
+    """The emulator (or a mesh of ``shards``) on loopback: endpoints and processes."""
+    eps = [free_endpoint() for _ in range(shards)]
+    procs = []
+    for i, ep in enumerate(eps, start=1):
+        cmd = [sys.executable, "-m", "synform", "emulator", "--scenario", str(path), "--listen", ep]
+        if shards > 1:
+            cmd += ["--shard", f"{i}/{shards}", *(a for e in eps if e != ep for a in ("--peer", e))]
+        procs.append(subprocess.Popen(cmd, stdout=log, stderr=log))
+    return eps, procs
+
+
+def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 1) -> dict:
     got: list[tuple[float, bytes]] = []
     lock = threading.Lock()
 
@@ -101,37 +129,49 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
             got.append((now, payload))
 
     pad = os.urandom(PAYLOAD_BYTES - _HEAD.size)
+    fleet = wire.DEFAULT_FLEET
     with tempfile.TemporaryDirectory(prefix="synform-bench-") as tmp:
         path = Path(tmp) / "bench.toml"
-        path.write_text(SCENARIO.format(delay_s=delay_s))
-        ep = free_endpoint()
+        path.write_text(scenario_text(delay_s, shards))
         with (Path(tmp) / "emulator.log").open("w") as log:
-            cmd = [sys.executable, "-m", "synform", "emulator", "--scenario", str(path)]
-            proc = subprocess.Popen([*cmd, "--listen", ep], stdout=log, stderr=log)
+            eps, procs = _start_shards(path, shards, log)
+            buses: list[Bus] = []
             try:
-                with Bus.client([ep], timeout_s=30.0) as bus:
-                    fetch_scenario(bus, wire.DEFAULT_FLEET, timeout_s=30.0)  # it is up
-                    bus.subscribe(wire.key_rx(wire.DEFAULT_FLEET, "f1", "leader"), on_rx)
-                    pub = bus.publisher(wire.key_tx(wire.DEFAULT_FLEET, "leader"))
-                    time.sleep(0.3)  # the subscription reaches the router
+                for i, ep in enumerate(eps, start=1):  # f<i>'s session at its shard
+                    bus = Bus.client([ep], timeout_s=30.0)
+                    buses.append(bus)
+                    fetch_scenario(bus, fleet, timeout_s=30.0)  # it is up
+                    bus.subscribe(wire.key_rx(fleet, f"f{i}", "leader"), on_rx)
+                pub = buses[0].publisher(wire.key_tx(fleet, "leader"))
+                deadline = time.monotonic() + 30.0
+                while len(buses[0].get(wire.key_emulator_stats(fleet), 1.0)) < shards:
+                    if time.monotonic() > deadline:
+                        raise RuntimeError(f"the {shards} emulator shards did not all answer")
+                time.sleep(0.3)  # the subscriptions reach the routers
 
-                    def send(k: int, ideal: float) -> None:
-                        pub.put(_HEAD.pack(k, time.monotonic()) + pad)
+                def send(k: int, ideal: float) -> None:
+                    pub.put(_HEAD.pack(k, time.monotonic()) + pad)
 
-                    wall_s = _paced(rate_hz, duration_s, send)
-                    time.sleep(delay_s + 0.5)
-                    replies = bus.get(wire.key_emulator_stats(wire.DEFAULT_FLEET), 5.0)
-                    stats = wire.decode_emulator_stats(replies[0][1]) if replies else None
+                wall_s = _paced(rate_hz / shards, duration_s, send)
+                time.sleep(delay_s + 0.5)
+                replies = buses[0].get(wire.key_emulator_stats(fleet), 5.0)
+                parts = [wire.decode_emulator_stats(payload) for _, payload in replies]
+                stats = wire.merge_emulator_stats({p["shard"]: p for p in parts}) if parts else None
             finally:
-                proc.terminate()
-                proc.wait(timeout=10)
+                for bus in buses:
+                    bus.close()
+                for proc in procs:
+                    proc.terminate()
+                for proc in procs:
+                    proc.wait(timeout=10)
     with lock:
-        rows = list(got)
-    sent = round(rate_hz * duration_s)
+        rows = sorted(got)
+    sent = round(rate_hz / shards * duration_s) * shards  # deliveries due
     errors_ms = [(t - _HEAD.unpack_from(p)[1] - delay_s) * 1e3 for t, p in rows]
     span_s = rows[-1][0] - rows[0][0] if len(rows) > 1 else 0.0
     out = {
         "rate_hz": rate_hz,
+        "shards": shards,
         "sent": sent,
         "received": len(rows),
         "sent_per_s": sent / wall_s,
@@ -140,8 +180,10 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
         "delivery_error_ms": stats["lateness_ms"] if stats else None,
     }
     if stats is not None:
-        out["emulator_cpu_s"] = stats["cpu_s"]  # start-up (≈1 s) included
-        out["refused"] = stats["relay"]["leader->f1"]["refused"]
+        out["emulator_cpu_s"] = stats["cpu_s"]  # start-up (≈1 s per shard) included
+        out["refused"] = sum(r["refused"] for r in stats["relay"].values())
+        if shards > 1:
+            out["per_shard"] = stats["shards"]
     return out
 
 
@@ -150,12 +192,14 @@ def run(
     duration_s: float,
     delay_s: float,
     progress: Callable[[str], None] = lambda _: None,
+    shards: int = 1,
 ) -> dict:
     tune_process()  # the scheduler thread inherits the emulator's timer slack
     result: dict = {
         "delay_s": delay_s,
         "duration_s": duration_s,
         "payload_bytes": PAYLOAD_BYTES,
+        "shards": shards,
         "cpus": os.cpu_count(),
         "load_avg_1min_before": os.getloadavg()[0],
         "scheduler": [],
@@ -164,7 +208,7 @@ def run(
     for rate in rates_hz:
         progress(f"scheduler at {rate:g} msg/s")
         result["scheduler"].append(scheduler_run(rate, duration_s, delay_s))
-        progress(f"router at {rate:g} msg/s")
-        result["router"].append(router_run(rate, duration_s, delay_s))
+        progress(f"router at {rate:g} msg/s" + (f" over {shards} shards" if shards > 1 else ""))
+        result["router"].append(router_run(rate, duration_s, delay_s, shards))
     result["load_avg_1min_after"] = os.getloadavg()[0]
     return result
