@@ -34,6 +34,7 @@ from pathlib import Path
 
 import pytest
 from runtime_procs import synform
+from test_architecture_doc_keys import check_metrics_keys
 
 from synform.observe.run_folder import read_world, write_run
 from synform.runtime.transport import free_endpoint
@@ -70,6 +71,9 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(
     shards = ["emulator"] if emulators == 1 else [f"emulator-{i + 1}" for i in range(emulators)]
     assert set(got["processes"]) == {*shards, "world", *scn.robots}
     assert len(set(got["processes"].values())) == 6 + emulators  # distinct OS processes
+    # docs/metrics.md lists what the world of a (sharded) run emits; up's own `teardown`
+    # is docs/reliability.md's.
+    check_metrics_keys({k: v for k, v in got.items() if k != "teardown"}, "up")
     assert got["all_settled"] and ref["all_settled"], got["robots"]
     a_max = scn.controller.a_v_max_mps2
     for rid, m in got["robots"].items():

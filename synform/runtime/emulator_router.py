@@ -13,6 +13,11 @@ under the same lock as every ``transmit``, so it holds for the next message sent
 change is logged and published on ``emulator/events`` (the world records it in the run's
 ``events.jsonl``).
 
+As shard I of N (a router mesh, ``synform emulator --shard I/N --peer EP``) it delays only
+the links into its own robots (``synform.assembly.shards``), subscribing the ``tx`` of
+their senders across the mesh; it still builds every link so that it answers each fault
+command as every other shard does, and its stats name its shard (readers merge them).
+
 Its time base is its own monotonic clock, zero at the run's start as it sees it -- the
 world's first pose publication, which also starts the agents -- so time windows of the link
 models (e.g. a partition at 10 s) count from the run's start, as in the sim shell.
