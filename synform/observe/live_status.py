@@ -126,9 +126,11 @@ def runtime_table(metrics: Mapping) -> Table:
         def p99(key: str, r: Mapping = r) -> str:
             return _f((r.get(key) or {}).get("p99"), "{:.3f}")
 
+        shards = r.get("shards") or {}  # a mesh of emulators: one row, every shard's pid
+        pid = " ".join(str(v["pid"]) for v in shards.values()) or str(pids.get(name, "-"))
         t.add_row(
-            name,
-            str(pids.get(name, "-")),
+            f"{name} ×{len(shards)}" if shards else name,
+            pid,
             _f(r.get("cpu_pct"), "{:.1f}"),
             _f(r.get("max_rss_mb"), "{:.0f}"),
             p99("loop_jitter_ms"),
