@@ -33,8 +33,8 @@ import json
 from pathlib import Path
 
 import pytest
+from doc_keys import check_metrics_keys
 from runtime_procs import synform
-from test_architecture_doc_keys import check_metrics_keys
 
 from synform.observe.run_folder import read_world, write_run
 from synform.runtime.transport import free_endpoint
