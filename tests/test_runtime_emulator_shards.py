@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import threading
 import time
 from collections import Counter
@@ -21,7 +22,7 @@ from runtime_procs import synform
 from scipy import stats as sps
 
 from synform import assembly, wire
-from synform.assembly.shards import owned_links, robot_shards
+from synform.assembly.shards import ShardError, owned_links, parse_shard, robot_shards
 from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario
 from synform.security.credentials import load_overlay, write_secrets
@@ -221,9 +222,15 @@ def test_a_fault_command_reaches_every_shard(procs, tmp_path: Path) -> None:
     assert all("loss" in d["overrides"] for d in shown["links"].values())
 
 
-@pytest.mark.parametrize("shard", ["0/2", "3/2", "2", "a/b", "1/0"])
-def test_a_bad_shard_is_refused_in_one_line(procs, shard: str) -> None:
-    em = procs.start(synform("emulator", "--shard", shard, "--listen", free_endpoint()))
+@pytest.mark.parametrize("shard", ["0/2", "3/2", "2", "a/b", "1/0", "-1/2", "1/2/3"])
+def test_parse_shard_names_the_bad_value(shard: str) -> None:
+    with pytest.raises(ShardError, match=f"--shard '{re.escape(shard)}': expected"):
+        parse_shard(shard)
+    assert parse_shard("2/3") == (2, 3)
+
+
+def test_a_bad_shard_is_refused_in_one_line(procs) -> None:
+    em = procs.start(synform("emulator", "--shard", "3/2", "--listen", free_endpoint()))
     _, err = em.communicate(timeout=WAIT_S)
     assert em.returncode == 2, err
-    assert "--shard" in err and len(err.strip().splitlines()) == 1
+    assert "--shard '3/2': expected 1 <= I <= N" in err and len(err.strip().splitlines()) == 1
