@@ -17,12 +17,14 @@ from synform.scenario.schema import Scenario
 from synform.security.acl import ROUTER, access_control, client_processes
 from synform.security.credentials import (
     DICTIONARY_FILE,
+    MAX_SHARDS,
     SecurityError,
     load_overlay,
     merge_config,
     mesh_zids,
     router_overlay,
     secure_overlays,
+    shard_overlay,
     write_secrets,
 )
 
@@ -190,3 +192,12 @@ def test_merge_config_keeps_both_sides() -> None:
     assert merged["transport"]["link"] == {"tx": {"lease": 1000}}
     assert merged["transport"]["auth"]["usrpwd"]["user"] == "u"
     assert base == {"mode": "client", "transport": {"link": {"tx": {"lease": 1000}}}}
+
+
+def test_each_shard_has_its_own_zenoh_id_from_the_router_password() -> None:
+    zids = mesh_zids("pw")
+    assert len(set(zids)) == len(zids) == MAX_SHARDS  # one per shard, none shared
+    assert all(len(z) == 32 and z[0] != "0" and int(z, 16) > 0 for z in zids)  # Zenoh's form
+    assert mesh_zids("another") != zids  # a new folder, new ids
+    with pytest.raises(SecurityError, match="at most 64 shards"):
+        shard_overlay({"transport": {"auth": {"usrpwd": {"password": "pw"}}}}, MAX_SHARDS + 1)

@@ -51,6 +51,8 @@ def router_overlay(scn: Scenario, dictionary_file: str | Path, password: str) ->
 
 def shard_overlay(overlay: Mapping[str, Any], index: int) -> dict[str, Any]:
     """The router ``overlay`` for shard ``index`` of a mesh: with its Zenoh id."""
+    if not 1 <= index <= MAX_SHARDS:
+        raise SecurityError(f"--shard: a secured mesh has at most {MAX_SHARDS} shards")
     password = overlay["transport"]["auth"]["usrpwd"]["password"]
     return {**overlay, "id": mesh_zid(password, index)}
 
