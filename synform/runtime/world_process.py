@@ -116,8 +116,10 @@ class WorldProcess:
         self._awaited = set(awaited)
         self._all_alive = threading.Event()
         self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
-        self.emulator_stats: dict | None = None
-        self._emulator_first: tuple[float, float] | None = None  # (true time, cpu_s)
+        # The last stats of each emulator shard, and each one's first after T = 0
+        # (pid, true time, cpu_s): a restarted shard starts counting its CPU again.
+        self._emulator_by_shard: dict[str, dict] = {}
+        self._emulator_first: dict[str, tuple[int, float, float]] = {}
         self._cpu_at_start_s = 0.0
         self._cpu_before_s = 0.0  # CPU of this run's earlier world processes
         self.files = None if checkpoint_path is None else CheckpointFiles(checkpoint_path)
@@ -230,9 +232,11 @@ class WorldProcess:
             self.drops.drop("emulator_stats_malformed", str(exc))
             return
         with self._lock:
-            self.emulator_stats = stats
-            if self._t0 is not None and self._emulator_first is None:
-                self._emulator_first = (self._now_locked(), stats["cpu_s"])
+            shard = stats["shard"]
+            self._emulator_by_shard[shard] = stats
+            first = self._emulator_first.get(shard)
+            if self._t0 is not None and (first is None or first[0] != stats["pid"]):
+                self._emulator_first[shard] = (stats["pid"], self._now_locked(), stats["cpu_s"])
 
     def _on_fault_event(self, key: str, payload: bytes) -> None:
         """A run-time fault change the emulator applied: an event of the run (at the true
@@ -247,11 +251,22 @@ class WorldProcess:
             self.gt.note(t, ev.pop("event"), **ev)
 
     def final_emulator_stats(self) -> dict | None:
-        """The emulator's stats now (asked for at the end), else the last ones published."""
+        """The emulator's stats now (asked for at the end), else the last ones published;
+        a mesh's shards merged (``wire.merge_emulator_stats``)."""
         for _, payload in self.bus.get(wire.key_emulator_stats(self.scn.fleet), timeout_s=2.0):
             self._on_emulator_stats("", payload)
         with self._lock:
-            return self.emulator_stats
+            by_shard = dict(self._emulator_by_shard)
+        return wire.merge_emulator_stats(by_shard) if by_shard else None
+
+    def _emulator_cpu_pct(self, em: dict, duration: float) -> float | None:
+        """The emulator's CPU (summed over shards) in % of a core since its first stats."""
+        pcts = [
+            100.0 * (em["shards"][shard]["cpu_s"] - cpu_s) / (duration - t_s)
+            for shard, (pid, t_s, cpu_s) in self._emulator_first.items()
+            if duration > t_s and em["shards"].get(shard, {}).get("pid") == pid
+        ]
+        return sum(pcts) if pcts else None
 
     def _on_chaos(self, key: str, payload: bytes) -> None:
         try:
@@ -360,7 +375,7 @@ class WorldProcess:
                 "chaos_events": list(self.chaos_events.values()),
                 "drops": dict(self.drops.counts),
                 "cpu_s": self._cpu_run_s(),
-                "emulator_first": self._emulator_first,
+                "emulator_first": {k: list(v) for k, v in self._emulator_first.items()},
                 "resumes": list(self.resumes),
             }  # fmt: skip
             chunk, head = self._checkpointer.take(self.gt, self.dog, shell)
@@ -398,7 +413,8 @@ class WorldProcess:
             chaos = {(int(e["index"]), str(e["phase"])): dict(e) for e in sh["chaos_events"]}
             drops = {str(k): int(n) for k, n in sh["drops"].items()}
             cpu_s = float(sh["cpu_s"])
-            first = None if sh["emulator_first"] is None else tuple(sh["emulator_first"])
+            first = {str(shard): (int(pid), float(t_s), float(cpu_s))
+                     for shard, (pid, t_s, cpu_s) in sh["emulator_first"].items()}  # fmt: skip
             resumes = [{"from_s": float(e["from_s"]), "at_s": float(e["at_s"])}
                        for e in sh["resumes"]]  # fmt: skip
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
@@ -406,7 +422,7 @@ class WorldProcess:
             raise CheckpointError(f"{where}: {type(exc).__name__}: {exc}") from None
         self.gt, self.dog, self._checkpointer = r.gt, r.watchdog, r.checkpointer
         self._t0, self._t0_wall = t0, t0_wall
-        self.chaos_events, self._emulator_first = chaos, first  # type: ignore[assignment]
+        self.chaos_events, self._emulator_first = chaos, first
         self.drops.counts.update(drops)
         self._cpu_before_s, self._cpu_at_start_s = cpu_s, usage()[0]
         from_s, now = self.gt.now_s, max(self._now_locked(), self.gt.now_s)
@@ -463,22 +479,26 @@ class WorldProcess:
         if self.resumes:
             world["resumes"] = self.resumes
         runtime: dict[str, dict] = {"world": world}
-        em, first = self.final_emulator_stats(), self._emulator_first
+        em = self.final_emulator_stats()
         if em is not None:
             m["links"] = em["links"]  # as the sim shell's (network_emulator.link_stats)
-            processes["emulator"] = em["pid"]
+            if len(em["shards"]) == 1:
+                processes["emulator"] = em["pid"]
+            else:  # one process per shard, named as it runs (``emulator-<i>``)
+                processes.pop("emulator", None)
+                for shard, part in em["shards"].items():
+                    index, count = (int(x) for x in shard.split("/"))
+                    processes[wire.emulator_name(index, count)] = part["pid"]
             runtime["emulator"] = {
                 "cpu_s": em["cpu_s"],
-                "cpu_pct": None,
+                "cpu_pct": self._emulator_cpu_pct(em, duration),
                 "max_rss_mb": em["rss_mb"],
                 "delivery_error_ms": em["lateness_ms"],
                 "relay": em["relay"],
                 "fault_commands": em["fault_commands"],
             }
-            if first is not None and duration > first[0]:
-                runtime["emulator"]["cpu_pct"] = (
-                    100.0 * (em["cpu_s"] - first[1]) / (duration - first[0])
-                )
+            if len(em["shards"]) > 1:
+                runtime["emulator"]["shards"] = em["shards"]
         for rid in scn.robots:
             reports, ticks = rec.telemetry.get(rid, []), rec.ticks.get(rid, [])
             runtime[rid] = {
