@@ -100,3 +100,11 @@ def test_not_toml_and_missing_file(tmp_path: Path) -> None:
         load_scenario(tmp_path / "nope.toml")
     with pytest.raises(ScenarioError, match="bundled"):
         resolve_scenario("no_such_scenario")
+
+
+def test_a_root_on_io_linearization_is_a_scenario_error(tmp_path: Path) -> None:
+    # Eq. 31 divides by ρ_d·cos φ_d, which is 0 for the root (ρ_d = 0).
+    path = write(tmp_path, BASE)
+    with pytest.raises(ScenarioError, match="robots.leader.controller"):
+        load_scenario(path, ["robots.leader.controller=io_linearization"])
+    load_scenario(path, ["robots.f1.controller=io_linearization"])  # a follower may

@@ -106,6 +106,11 @@ class Scenario(_Strict):
             if r.leader is None:
                 if r.reference is None:
                     raise ValueError(f"{where}.reference: the root robot needs v_mps, w_radps")
+                if r.controller == "io_linearization":  # eq. 31 divides by ρ_d·cos φ_d = 0
+                    raise ValueError(
+                        f"{where}.controller: io_linearization (eq. 31) is for followers; "
+                        "the root needs mpc"
+                    )
                 continue
             if r.leader not in self.robots:
                 raise ValueError(f"{where}.leader: no robot {r.leader!r}")
