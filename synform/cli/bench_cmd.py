@@ -42,12 +42,22 @@ def bench() -> None:
     show_default=True,
     help="Closed-loop steps per controller.",
 )
+@click.option(
+    "--clock",
+    type=click.Choice(sorted(bench_mpc.CLOCKS)),
+    default="wall",
+    show_default=True,
+    help="Time solves on the wall clock, or in the thread's CPU time (not counting the time "
+    "other processes take the core: for a shared machine).",
+)
 @json_option
-def mpc(steps: int, json_path: Path | None) -> None:
+def mpc(steps: int, clock: str, json_path: Path | None) -> None:
     """Shipped controller vs CasADi + IPOPT on the same closed loop (also: the slot reference,
     and four sensed obstacles)."""
     with console.status("closed loop") as status:
-        result = bench_mpc.run(steps, progress=lambda name: status.update(f"closed loop: {name}"))
+        result = bench_mpc.run(
+            steps, progress=lambda name: status.update(f"closed loop: {name}"), clock=clock
+        )
     _emit(result, json_path)
 
 

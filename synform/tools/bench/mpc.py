@@ -24,13 +24,19 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim_world.world import World
 from synform.tools.bench.stats import summary_ms
 
+CLOCKS = {"wall": time.perf_counter, "thread": time.thread_time}  # what times the solves
 OBSTACLE_STEPS = (100, 200, 300, 400)  # f1's path at these ticks, without obstacles
 OBSTACLE_RADIUS_M = 0.4
 OBSTACLE_OFFSET_M = 0.3  # beside the path: f1 has to bend around each
 
 
 def _closed_loop(
-    solver: str, codegen: bool, steps: int, reference: str, sensed: tuple[Sensed, ...] = ()
+    solver: str,
+    codegen: bool,
+    steps: int,
+    reference: str,
+    sensed: tuple[Sensed, ...] = (),
+    timer: Callable[[], float] = time.perf_counter,
 ) -> dict:
     scn = load_scenario(
         resolve_scenario("paper_4_1_circle"), [f'controller.reference="{reference}"']
@@ -44,7 +50,7 @@ def _closed_loop(
         )
         for rid, s in specs.items()
     }
-    agents = {rid: UnifiedAgent(s, timer=time.perf_counter) for rid, s in specs.items()}
+    agents = {rid: UnifiedAgent(s, timer=timer) for rid, s in specs.items()}
     world = World({rid: assembly.initial_pose(scn, rid) for rid in specs})
     dt = scn.period_s
     solve, overhead, poses = [], [], []
@@ -52,9 +58,9 @@ def _closed_loop(
         t = k * dt
         lead = agents["leader"].tick(k, t, world.pose_at("leader", t))
         pose = world.pose_at("f1", t)
-        t0 = time.perf_counter()
+        t0 = timer()
         res = agents["f1"].tick(k, t, pose, [Received(lead.message, t)], sensed)
-        tick_ms = 1e3 * (time.perf_counter() - t0)
+        tick_ms = 1e3 * (timer() - t0)
         if res.solve_ms is not None:
             solve.append(res.solve_ms)
             overhead.append(tick_ms - res.solve_ms)
@@ -83,7 +89,11 @@ def _beside(path: np.ndarray, steps: int) -> tuple[Sensed, ...]:
     )
 
 
-def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict:
+def run(
+    steps: int = 600, progress: Callable[[str], None] | None = None, clock: str = "wall"
+) -> dict:
+    """Every closed loop, its solves timed by ``CLOCKS[clock]``."""
+    timer = CLOCKS[clock]
     out = {}
     runs = (
         ("shipped", "sqp", True, "paper"),
@@ -93,14 +103,15 @@ def run(steps: int = 600, progress: Callable[[str], None] | None = None) -> dict
     for name, solver, codegen, reference in runs:
         if progress:
             progress(name)
-        out[name] = _closed_loop(solver, codegen, steps, reference)
+        out[name] = _closed_loop(solver, codegen, steps, reference, timer=timer)
     if progress:
         progress("obstacles")
     sensed = _beside(out["shipped"]["poses"], steps)
-    out["obstacles"] = _closed_loop("sqp", True, steps, "paper", sensed)
+    out["obstacles"] = _closed_loop("sqp", True, steps, "paper", sensed, timer)
     diff = np.hypot(*(out["shipped"]["poses"][:, :2] - out["ipopt"]["poses"][:, :2]).T)
     result = {
         "steps": steps,
+        "clock": clock,
         "scenario": "paper_4_1_circle (f1)",
         "max_trajectory_diff_m": float(diff.max()),
         "trajectory_tolerance_m": 1e-3,
