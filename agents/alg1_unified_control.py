@@ -1,7 +1,9 @@
 """Alg. 1: one receding-horizon controller for the leader and for every follower.
 
-The root robot tracks a *virtual leader* that sits at its own pose and moves with the
-reference ``(v_r, ω_r)``, with ``ρ_d = φ_d = 0``; a follower tracks its leader's state
+The root robot tracks a *virtual leader* that moves with the reference ``(v_r, ω_r)``,
+with ``ρ_d = φ_d = 0``; Alg. 1 puts it at the root's own pose, here it sits on the root's
+reference path, nearest the root (``agents.reference_path``), so that the root returns to
+its path after a detour; a follower tracks its leader's state
 for this instant as its delay strategy (``agents.delay``) reconstructs it. Each tick:
 pose (and what the robot's range sensor sees) -> leader state -> error (eq. 10) ->
 controller (keeping its distance from what it senses) -> command, and the robot's own
@@ -26,6 +28,7 @@ from synform.agents.control.io_linearization import IoLinearizationParams, io_li
 from synform.agents.control.mpc import MpcController, MpcParams
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
 from synform.agents.delay.prediction import preview
+from synform.agents.reference_path import path_pose
 from synform.agents.tracking_error import slot_pose, slot_twists, tracking_error
 from synform.messages import Received, Sensed, StateMsg
 from synform.sim_world.unicycle import rollout
@@ -77,6 +80,7 @@ class UnifiedAgent:
             make_leader_source(spec.delay_mode, spec.delay) if spec.leader_id is not None else None
         )
         self.velocity = (0.0, 0.0)  # the command currently applied (v_i, ω_i)
+        self._origin: tuple[float, float, float] | None = None  # root: where its path starts
         self.solver_failures = 0
 
     @property
@@ -97,8 +101,10 @@ class UnifiedAgent:
         assert all(math.isfinite(c) for c in pose), "shells pass only validated, finite poses"
         estimate = None
         dropped = 0
-        if spec.leader_id is None:  # Alg. 1: the virtual leader at our own pose
-            leader = np.array([*pose, *spec.reference])
+        if spec.leader_id is None:  # Alg. 1's virtual leader, on the reference path
+            if self._origin is None:
+                self._origin = pose
+            leader = np.array([*path_pose(self._origin, spec.reference, pose[:2]), *spec.reference])
             rho, phi = 0.0, 0.0
         else:
             mine = [r for r in inbox if r.msg.sender == spec.leader_id]

@@ -9,10 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from synform.scenario.loading import load_scenario, resolve_scenario
-from synform.sim.simulator import simulate
+from synform.sim.simulator import SimResult, simulate
 
 A_MAX, V_MAX, TOL = 5.0, 2.0, 1e-6
 
@@ -40,8 +41,13 @@ def crossing() -> dict:
 
 
 @pytest.fixture(scope="module")
-def obstacles() -> dict:
-    return _run("obstacles")
+def obstacles_run() -> SimResult:
+    return simulate(load_scenario(resolve_scenario("obstacles")))
+
+
+@pytest.fixture(scope="module")
+def obstacles(obstacles_run: SimResult) -> dict:
+    return obstacles_run.metrics
 
 
 def test_robots_that_start_in_each_others_way_pass_without_contact_and_settle(crossing):
@@ -61,6 +67,15 @@ def test_the_formation_squeezes_through_the_gap_passes_the_obstacle_and_reforms(
     assert obstacles["robots"]["leader"]["min_obstacle_clearance_m"] < 0.6
     assert any(r["min_obstacle_clearance_m"] < 0.6 for rid, r in obstacles["robots"].items()
                if rid != "leader")  # fmt: skip
+
+
+def test_the_leader_returns_to_its_path_after_the_detour(obstacles_run: SimResult):
+    t = np.asarray(obstacles_run.samples.t_s)
+    x, y, th = np.asarray(obstacles_run.samples.poses["leader"]).T
+    detour = np.abs(y[(x > 30.0) & (x < 38.0)]).max()  # the obstacle at x = 34 m
+    assert detour > 0.5  # it did go round
+    back = t >= t[-1] - 10.0  # the last 10 s: on its line y = 0, heading along it
+    assert np.abs(y[back]).max() < 0.01 and np.abs(th[back]).max() < 0.01
 
 
 def test_without_avoidance_the_formation_hits_the_obstacles():
