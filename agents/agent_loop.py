@@ -115,6 +115,11 @@ class AgentLoop:
     def clock_faults_pending(self) -> bool:
         return bool(self._clock_faults)
 
+    @property
+    def queued(self) -> tuple[int, int]:
+        """(messages in the inbox, pending clock faults): both bounded."""
+        return len(self._inbox), len(self._clock_faults)
+
     # -- one instant -------------------------------------------------------------------------
 
     def instant(

@@ -83,6 +83,16 @@ class UnifiedAgent:
     def counters(self) -> dict[str, int]:
         return dict(self._source.counters) if self._source is not None else {}
 
+    @property
+    def leader_epoch(self) -> int | None:
+        """The leader epoch this robot's estimates come from (None: the root, or none yet)."""
+        return self._source.epoch if self._source is not None else None
+
+    @property
+    def retired_epochs(self) -> int:
+        """Retired leader epochs remembered (bounded by the leader source)."""
+        return self._source.retired if self._source is not None else 0
+
     def tick(
         self,
         step: int,

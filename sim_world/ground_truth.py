@@ -24,7 +24,7 @@ from synform.messages import CommandMsg, Telemetry
 from synform.sim_world.formation import formation_error_m
 from synform.sim_world.records import TickRecord, WorldSamples, tick_record
 from synform.sim_world.run_spec import RunSpec
-from synform.sim_world.world import World
+from synform.sim_world.world import World, braked
 
 _EXTRAPOLATION_TICKS = 20  # the leader's recent period is fitted over this many ticks
 
@@ -161,11 +161,7 @@ class GroundTruth:
                 self.watchdog_stops.add(rid)
                 newly.append(rid)
             self.advance(t_s)
-            braked = (
-                math.copysign(max(abs(v) - dv, 0.0), v),
-                math.copysign(max(abs(w) - dw, 0.0), w),
-            )
-            self.world.apply(rid, t_s, braked)
+            self.world.apply(rid, t_s, braked((v, w), dv, dw))
         return newly
 
     def telemetry(self, tel: Telemetry) -> str | None:

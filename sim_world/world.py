@@ -19,6 +19,13 @@ class _Body:
     command: tuple[float, float] = (0.0, 0.0)
 
 
+def braked(command: tuple[float, float], dv: float, dw: float) -> tuple[float, float]:
+    """``command`` one braking step closer to rest: each component's magnitude down by at
+    most ``dv`` / ``dw`` (the actuator watchdog's step within the acceleration bounds)."""
+    v, w = command
+    return math.copysign(max(abs(v) - dv, 0.0), v), math.copysign(max(abs(w) - dw, 0.0), w)
+
+
 class World:
     def __init__(self, poses: dict[str, tuple[float, float, float]], t0_s: float = 0.0) -> None:
         self._bodies = {rid: _Body(t0_s, pose) for rid, pose in poses.items()}

@@ -84,6 +84,16 @@ class LeaderSource:
         self._epoch: int | None = None
         self._retired: list[int] = []
 
+    @property
+    def epoch(self) -> int | None:
+        """The sender's epoch whose messages the estimates come from (None: none yet)."""
+        return self._epoch
+
+    @property
+    def retired(self) -> int:
+        """How many retired epochs are remembered (bounded: the last eight)."""
+        return len(self._retired)
+
     def tick(self, step: int, local_time_s: float, inbox: Sequence[Received]) -> LeaderEstimate:
         """One sampling instant: ``inbox`` holds what arrived since the previous one."""
         fresh: list[Received] = []

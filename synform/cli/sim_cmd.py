@@ -10,6 +10,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from synform.cli.common import (
     config_errors,
     console,
+    fail,
     file_option,
     load,
     metrics_json_option,
@@ -18,6 +19,7 @@ from synform.cli.common import (
 )
 from synform.observe.run_folder import write_json, write_run
 from synform.observe.summary import links_table, summary_table
+from synform.scenario.chaos_plan import ChaosError, load_plan
 from synform.sim.simulator import simulate
 
 
@@ -41,6 +43,13 @@ from synform.sim.simulator import simulate
     "record_path",
     "Write a Rerun recording (.rrd) of the run here (docs/monitoring.md).",
 )
+@file_option(
+    "--chaos",
+    "chaos_path",
+    "A chaos plan (TOML, the format of up --chaos, plus pose faults): kills and restarts, "
+    "pose outages, clock faults, garbage floods, injected in virtual time "
+    "(docs/reliability.md).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @config_errors
 def sim(
@@ -51,15 +60,26 @@ def sim(
     json_path: Path | None,
     out_dir: Path | None,
     record_path: Path | None,
+    chaos_path: Path | None,
     quiet: bool,
 ) -> None:
     """Run SCENARIO (a .toml path or a bundled name; default: default) in virtual time."""
     scn = load(scenario, overrides)
     total = duration_s or scn.duration_s
+    plan = None
+    if chaos_path is not None:
+        try:  # faults must lie within the run as it will be
+            plan = load_plan(chaos_path, scn.model_copy(update={"duration_s": total}), "sim")
+        except ChaosError as exc:
+            fail(f"--chaos: {exc}")
     with _progress("sim", quiet) as bar:
         task = bar.add_task(scn.name, total=total)
         result = simulate(
-            scn, seed=seed, duration_s=duration_s, progress=lambda t: bar.update(task, completed=t)
+            scn,
+            seed=seed,
+            duration_s=duration_s,
+            progress=lambda t: bar.update(task, completed=t),
+            plan=plan,
         )
     metrics = result.metrics
     console.print(summary_table(metrics))

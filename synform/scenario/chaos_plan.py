@@ -8,7 +8,9 @@ A plan is a TOML file of ``[[fault]]`` tables, each at a true time ``at_s`` of t
 * ``kind = "clock"``: step ``target``'s wall clock by ``step_s`` and/or set its drift to
   ``drift_ppm``, live (``wire.key_clock_control``);
 * ``kind = "flood"``: ``for_s`` seconds of garbage on every key of the fleet at ``rate_hz``
-  (payloads every decoder must refuse: :func:`garbage`).
+  (payloads every decoder must refuse: :func:`garbage`);
+* ``kind = "pose"`` (``synform sim`` only): ``target``'s poses do not reach it for
+  ``for_s`` seconds (a robot, or ``"*"`` for every robot), its commands still do.
 
 Link faults are not here: they are the scenario's ``network.faults`` (docs/network.md).
 Errors are :class:`ChaosError`, one line naming the field (``fault.2.target: ...``).
@@ -27,6 +29,7 @@ from synform.scenario.fields import format_error
 from synform.scenario.schema import Scenario
 
 PROCESS_TARGETS = ("emulator", "world")
+SIM_ONLY_KINDS = ("pose",)  # faults the virtual-time shell injects and ``up`` cannot
 
 
 MAX_FAULTS = 10_000
@@ -87,7 +90,18 @@ class FloodFault(_Strict):
         return self.at_s + self.for_s
 
 
-Fault = Annotated[KillFault | ClockFault | FloodFault, Field(discriminator="kind")]
+class PoseFault(_Strict):
+    kind: Literal["pose"]
+    at_s: Time
+    target: str  # a robot, or "*": every robot
+    for_s: Annotated[float, Field(gt=0.0, le=3600.0)] = 1.0
+
+    @property
+    def end_s(self) -> float:
+        return self.at_s + self.for_s
+
+
+Fault = Annotated[KillFault | ClockFault | FloodFault | PoseFault, Field(discriminator="kind")]
 
 
 class ChaosPlan(_Strict):
@@ -96,10 +110,15 @@ class ChaosPlan(_Strict):
     fault: Annotated[tuple[Fault, ...], Field(max_length=MAX_FAULTS)] = ()
 
 
-def check_plan(plan: ChaosPlan, scn: Scenario) -> ChaosPlan:
-    """Targets exist in ``scn``, faults lie within the run; faults come back sorted by time."""
+def check_plan(plan: ChaosPlan, scn: Scenario, shell: str = "up") -> ChaosPlan:
+    """Targets exist in ``scn``, faults lie within the run and ``shell`` (``"up"`` or
+    ``"sim"``) can inject them; faults come back sorted by time."""
     for i, f in enumerate(plan.fault):
         where = f"fault.{i}"
+        if shell != "sim" and f.kind in SIM_ONLY_KINDS:
+            raise ChaosError(f"{where}.kind: {f.kind!r} faults run only in synform sim")
+        if isinstance(f, PoseFault) and f.target not in (*scn.robots, "*"):
+            raise ChaosError(f"{where}.target: {f.target!r} is not a robot of {scn.name!r} nor '*'")
         if isinstance(f, KillFault) and f.target not in (*scn.robots, *PROCESS_TARGETS):
             raise ChaosError(
                 f"{where}.target: {f.target!r} is not a robot of {scn.name!r} "
@@ -118,12 +137,12 @@ def plan_from_dict(raw: dict[str, Any]) -> ChaosPlan:
     try:
         return ChaosPlan.model_validate(raw)
     except ValidationError as exc:  # drop pydantic's union tag: fault.0.kill.x -> fault.0.x
-        msg = re.sub(r"^(fault\.\d+)\.(kill|clock|flood)\b", r"\1", format_error(exc))
+        msg = re.sub(r"^(fault\.\d+)\.(kill|clock|flood|pose)\b", r"\1", format_error(exc))
         raise ChaosError(msg) from None
 
 
-def load_plan(path: str | Path, scn: Scenario) -> ChaosPlan:
-    """Read and validate a plan file against the scenario it will run with."""
+def load_plan(path: str | Path, scn: Scenario, shell: str = "up") -> ChaosPlan:
+    """Read and validate a plan file against the scenario (and shell) it will run with."""
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
@@ -131,4 +150,4 @@ def load_plan(path: str | Path, scn: Scenario) -> ChaosPlan:
         raise ChaosError(f"{path}: no such file") from None
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ChaosError(f"{path}: not valid TOML ({exc})") from None
-    return check_plan(plan_from_dict(raw), scn)
+    return check_plan(plan_from_dict(raw), scn, shell)

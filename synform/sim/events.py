@@ -2,7 +2,8 @@
 
 Event times are integer nanoseconds, so exact ties (a delay of exactly k periods between
 two robots sharing a clock) stay exact. At equal times events come out by kind --
-deliveries before ticks, ticks before ground-truth samples -- then in insertion order.
+injected faults first, then deliveries, ticks, ground-truth samples -- then in insertion
+order.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import heapq
 import itertools
 from collections.abc import Iterator
 
-DELIVER, TICK, SAMPLE = 0, 1, 2  # event kinds, in their order at equal times
+FAULT, DELIVER, TICK, SAMPLE = 0, 1, 2, 3  # event kinds, in their order at equal times
 NS = 1_000_000_000
 
 

@@ -5,33 +5,47 @@ robot's ``AgentLoop`` around its ``UnifiedAgent``, the report mapped to a tick r
 ``tick_record``): each robot's ticks fall where its own skewed clock puts them; every
 message is encoded, carried by its seeded link model and decoded again, exactly as
 across the emulator.
-Same scenario and seed => the same numbers (solver timings aside).
+
+With a chaos plan (``--chaos``, the format of ``up --chaos``) it injects the plan's faults
+in virtual time, as the distributed shell meets them (docs/reliability.md, "Chaos in
+virtual time"): a killed agent ticks no more and the world's actuator watchdog brakes its
+robot; restarted, it is a new ``AgentLoop`` with a new epoch and its own T = 0; a killed
+emulator loses every message in flight, relays nothing, carries no pose and no command,
+and the world sees every agent's token vanish; restarted, its links start again from the
+seed; a killed world answers no pose, takes no command and brakes every robot once a
+period (what a resumed world does for its outage); a pose fault withholds poses; a clock
+fault reaches the agent's loop; a flood sends garbage round-robin to every key's real
+decoder. Same scenario, plan and seed => the same numbers (solver timings aside).
 """
 
 from __future__ import annotations
 
+import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from synform import assembly
+from synform import assembly, wire
 from synform.agents.agent_loop import AgentLoop
-from synform.agents.alg1_unified_control import UnifiedAgent
+from synform.agents.alg1_unified_control import AgentSpec, UnifiedAgent
 from synform.agents.clock import SkewedClock, first_tick_mono
+from synform.agents.delay import LeaderEstimate
 from synform.messages import Received
+from synform.scenario.chaos_plan import ChaosPlan, ClockFault, FloodFault, KillFault, PoseFault
 from synform.scenario.schema import Scenario
-from synform.sim.events import DELIVER, SAMPLE, TICK, EventQueue
+from synform.sim.events import DELIVER, FAULT, SAMPLE, TICK, EventQueue
 from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
+from synform.sim_world.invariants import InstantRecord
 from synform.sim_world.metrics import run_metrics
 from synform.sim_world.records import TickRecord, WorldSamples, tick_record
+from synform.sim_world.recovery import fault_report
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.sensing import sense
-from synform.sim_world.world import World
-from synform.wire.control import decode_state, encode_state
+from synform.sim_world.world import World, braked
 from synform.wire.fields import WireError
+from synform.wire.garbage import decoders, garbage, templates
 
 
-# Event priorities at equal true times: deliveries, then ticks, then ground-truth samples.
 @dataclass
 class SimResult:
     scenario: Scenario
@@ -43,6 +57,9 @@ class SimResult:
     counters: dict[str, dict[str, int]]
     events: list[dict] = field(default_factory=list)
     links: dict[str, dict] = field(default_factory=dict)  # per-link counters (LinkStats)
+    chaos: list[dict] | None = None  # chaos_event records (start and end), with a plan
+    world_drops: dict[str, int] = field(default_factory=dict)
+    garbage_accepted: int = 0  # flood payloads a decoder took (the invariants want 0)
 
     @property
     def metrics(self) -> dict:
@@ -56,16 +73,28 @@ class SimResult:
             self.counters,
         )
         m["links"] = self.links
+        if self.world_drops:
+            m["runtime"] = {"world": {"drops": dict(sorted(self.world_drops.items()))}}
+        if self.chaos is not None:
+            s = self.samples
+            m["chaos"] = fault_report(
+                self.chaos, s.t_s, s.formation_error_m, self.spec.settle_threshold_m
+            )
         return m
 
 
 @dataclass
 class _Robot:
+    """One incarnation of a robot's agent (a restart makes a new one, with a new epoch)."""
+
     rid: str
     loop: AgentLoop
+    t0_s: float  # true time of its T = 0 (its start)
     mono0: float  # oscillator reading of tick 0
     followers: list[str]
     drops: dict[str, int] = field(default_factory=dict)
+    alive: bool = True
+    newest_leader_epoch: int | None = None  # of the messages its inbox took in
 
     @property
     def agent(self) -> UnifiedAgent:
@@ -75,8 +104,376 @@ class _Robot:
     def clock(self) -> SkewedClock:
         return self.loop.clock
 
+    @property
+    def epoch(self) -> int:
+        return self.loop.epoch
+
     def tick_true_s(self, step: float) -> float:
-        return self.clock.true_at_mono(self.mono0 + step * self.agent.spec.mpc.period_s)
+        return self.t0_s + self.clock.true_at_mono(self.mono0 + step * self.agent.spec.mpc.period_s)
+
+    def local(self, t_s: float) -> float:
+        return self.clock.local(t_s - self.t0_s)
+
+    def drop(self, reason: str) -> None:
+        self.drops[reason] = self.drops.get(reason, 0) + 1
+
+
+def _routes(scn: Scenario) -> dict[str, tuple[str, str]]:
+    """Flood key -> (who decodes it, robot or drop reason): ``tx`` (relayed to the
+    sender's followers), ``rx`` / ``pose`` / ``clock`` (that agent), ``world``, or
+    ``none`` (a pose publication key: no running process decodes a put there)."""
+    fleet, out = scn.fleet, {}
+    for rid in scn.robots:
+        out[wire.key_tx(fleet, rid)] = ("tx", rid)
+        out[wire.key_cmd(fleet, rid)] = ("world", "cmd_malformed")
+        out[wire.key_pose(fleet, rid)] = ("none", rid)
+        out[wire.key_pose_next(fleet, rid)] = ("pose", rid)
+        out[wire.key_telemetry(fleet, rid)] = ("world", "telemetry_malformed")
+        out[wire.key_clock_control(fleet, rid)] = ("clock", rid)
+    for s, r in scn.links:
+        out[wire.key_rx(fleet, r, s)] = ("rx", r)
+    out[wire.key_chaos(fleet)] = ("world", "chaos_event_malformed")
+    out[wire.key_emulator_stats(fleet)] = ("world", "emulator_stats_malformed")
+    return out
+
+
+class _Sim:
+    """The state of one virtual-time run (``simulate``)."""
+
+    def __init__(
+        self,
+        scn: Scenario,
+        seed: int,
+        duration_s: float,
+        plan: ChaosPlan | None,
+        trace: list[InstantRecord] | None,
+    ) -> None:
+        self.scn, self.seed, self.plan, self.trace = scn, seed, plan, trace
+        self.period = scn.period_s
+        order = scn.order()
+        self.world = World({rid: assembly.initial_pose(scn, rid) for rid in order})
+        self.links = assembly.build_links(scn, seed)
+        self.spec = assembly.run_spec(scn, duration_s)
+        self.specs: dict[str, AgentSpec] = {rid: assembly.agent_spec(scn, rid) for rid in order}
+        self.followers = {rid: [f for (s, f) in scn.links if s == rid] for rid in order}
+        self.queue = EventQueue(duration_s)
+        self.robots: dict[str, _Robot] = {}
+        self.incarnations: dict[tuple[str, int], _Robot] = {}  # (robot, epoch) -> it
+        self.seq_max: dict[tuple[str, int], int] = {}  # (robot, epoch) -> newest seq sent
+        self.ticks: dict[str, list[TickRecord]] = {rid: [] for rid in order}
+        self.samples = new_samples(self.spec)
+        self.events: list[dict] = []
+        self.chaos: list[dict] | None = [] if plan is not None else None
+        self.down = {"world": 0, "emulator": 0}  # kills in force
+        self.emulator_gen = 0  # messages in flight through an older emulator are lost
+        self.waiting: list[str] = []  # restarted agents waiting for the world to show
+        self.no_pose: dict[str, int] = dict.fromkeys(order, 0)  # pose faults in force
+        self.world_drops: dict[str, int] = {}
+        self.garbage_accepted = 0
+        self.flood_keys = decoders(scn.fleet, order, scn.links)  # as ``up --chaos`` floods
+        self.flood_routes = _routes(scn)
+        self.valid = {rid: templates(rid) for rid in order}
+        for rid in order:
+            self._start(rid, 0.0, epoch=0)
+        for k in range(grid_size(duration_s, self.period)):
+            self.queue.push(k * self.period, SAMPLE, k)
+        for i, f in enumerate(plan.fault if plan is not None else ()):
+            self.queue.push(f.at_s, FAULT, (self._inject, i, f))
+
+    # -- agents ------------------------------------------------------------------------------
+
+    def _start(self, rid: str, t_s: float, epoch: int) -> None:
+        """Agent ``rid`` starts (T = 0 at ``t_s``): a new incarnation, its first tick queued."""
+        clock = assembly.robot_clock(self.scn, rid)
+        # The solve-time measurement is the only wall-clock read, and it decides nothing.
+        agent = UnifiedAgent(self.specs[rid], epoch=epoch, timer=time.perf_counter)
+        rb = _Robot(
+            rid=rid,
+            loop=AgentLoop(agent, clock),
+            t0_s=t_s,
+            mono0=first_tick_mono(clock, self.period, 0.0),
+            followers=self.followers[rid],
+        )
+        self.robots[rid] = rb
+        self.incarnations[(rid, epoch)] = rb
+        self.queue.push(rb.tick_true_s(0), TICK, (rb, 0))
+
+    @property
+    def world_up(self) -> bool:
+        return not self.down["world"]
+
+    @property
+    def emulator_up(self) -> bool:
+        return not self.down["emulator"]
+
+    def _connected(self) -> bool:
+        return self.world_up and self.emulator_up
+
+    def _tick(self, t: float, rb: _Robot, step: int) -> None:
+        if self.robots[rb.rid] is not rb or not rb.alive:
+            return  # an instant of a killed incarnation
+        rid, world = rb.rid, self.world
+        posed = self._connected() and not self.no_pose[rid]
+        pose = world.pose_at(rid, t) if posed else None
+        sensed = sense(self.spec, world, rid, t) if posed else ()
+        inbox, pending = rb.loop.queued
+        held = world.command(rid)
+        it = rb.loop.instant(step, rb.local(t), pose, sensed)
+        est = it.estimate
+        applied = it.command is not None and self._connected()
+        if self.trace is not None:
+            self._trace(t, rb, it.command, est, held, inbox, pending)
+        if applied:
+            truth = pose if pose is not None else world.pose_at(rid, t)
+            world.apply(rid, t, self.spec.robots[rid].actuate(it.command))  # type: ignore[arg-type]
+            phase = None
+            if est is not None and est.seq is not None:
+                leader = self.incarnations.get((rb.agent.spec.leader_id, rb.agent.leader_epoch))  # type: ignore[arg-type]
+                if leader is not None:
+                    phase = t - leader.tick_true_s(est.seq + est.ahead_steps)
+            if est is not None and est.syn_point:
+                self.events.append({"t_s": t, "robot": rid, "event": "syn_point", "seq": est.seq})
+            tel = rb.loop.telemetry(it, {})
+            self.ticks[rid].append(tick_record(rid, step, t, truth, it.command, tel, phase))  # type: ignore[arg-type]
+        if it.message is not None:
+            self.seq_max[(rid, rb.epoch)] = step
+            if self.emulator_up:
+                self._transmit(t, rid, wire.encode_state(it.message))
+        if rb.loop.clock_faults_pending:  # as the agent process: at the end of the instant
+            rb.loop.apply_clock_faults(t - rb.t0_s)
+        self.queue.push(rb.tick_true_s(step + 1), TICK, (rb, step + 1))
+
+    def _trace(
+        self,
+        t: float,
+        rb: _Robot,
+        command: tuple[float, float] | None,
+        est: LeaderEstimate | None,
+        held: tuple[float, float],
+        inbox: int,
+        pending: int,
+    ) -> None:
+        agent = rb.agent
+        leader_epoch = agent.leader_epoch
+        follower = agent.spec.leader_id is not None
+        self.trace.append(  # type: ignore[union-attr]
+            InstantRecord(
+                t_s=t,
+                robot=rb.rid,
+                epoch=rb.epoch,
+                follower=follower,
+                held=held,
+                command=command,
+                leader_data=not follower or (est is not None and est.state is not None),
+                blind=rb.loop.blind > rb.loop.blind_ticks,
+                leader_epoch=leader_epoch,
+                newest_leader_epoch=rb.newest_leader_epoch,
+                seq_used=est.seq if est is not None else None,
+                leader_seq_max=self.seq_max.get((agent.spec.leader_id, leader_epoch))  # type: ignore[arg-type]
+                if follower
+                else None,
+                inbox=inbox,
+                clock_faults=pending,
+                retired=agent.retired_epochs,
+            )
+        )
+
+    def _transmit(self, t: float, sender: str, payload: bytes) -> None:
+        for f in self.followers[sender]:
+            for t_deliver, delivered in self.links[(sender, f)].transmit(t, payload):
+                self.queue.push(t_deliver, DELIVER, (f, delivered, self.emulator_gen))
+
+    def _deliver(self, t: float, receiver: str, payload: bytes, gen: int) -> None:
+        rb = self.robots[receiver]
+        if gen != self.emulator_gen or not rb.alive:
+            return  # lost with the emulator that carried it, or nobody is listening
+        try:
+            msg = wire.decode_state(payload)
+        except WireError:
+            rb.drop("decode_errors")
+            return
+        if not rb.loop.offer(Received(msg, rb.local(t))):
+            rb.drop("inbox_full")
+        elif msg.sender == rb.agent.spec.leader_id:
+            rb.newest_leader_epoch = max(rb.newest_leader_epoch or msg.epoch, msg.epoch)
+
+    # -- the world ---------------------------------------------------------------------------
+
+    def _sample(self, t: float) -> None:
+        record_sample(self.spec, self.world, self.samples, t)
+        if self.world_up:  # the watchdog brakes robots whose agent's token is gone
+            lost = [r for r, rb in self.robots.items() if not rb.alive or not self.emulator_up]
+        else:  # no command reaches an actuator while the world is down
+            lost = list(self.robots)
+        spec = self.spec
+        dv, dw = spec.a_v_max_mps2 * spec.period_s, spec.a_w_max_radps2 * spec.period_s
+        for rid in lost:
+            cmd = self.world.command(rid)
+            if cmd != (0.0, 0.0):
+                self.world.apply(rid, t, braked(cmd, dv, dw))
+
+    # -- faults ------------------------------------------------------------------------------
+
+    def _note(self, t: float, event: str, **fields: object) -> None:
+        self.events.append({"t_s": t, "event": event, **fields})
+
+    def _chaos(self, t: float, i: int, kind: str, target: str, phase: str) -> None:
+        assert self.chaos is not None and self.plan is not None
+        self.chaos.append({"index": i, "fault": kind, "target": target, "t_s": t,
+                           "phase": phase, "hold_s": self.plan.hold_s})  # fmt: skip
+        self._note(t, f"chaos_{phase}", fault=kind, target=target, index=i)
+
+    def _inject(self, t: float, i: int, f: KillFault | ClockFault | FloodFault | PoseFault) -> None:
+        self._chaos(t, i, f.kind, f.target, "start")
+        if isinstance(f, ClockFault):
+            rb = self.robots[f.target]
+            reached = rb.alive and self.emulator_up
+            if reached and not rb.loop.offer_clock_fault(f.step_s, f.drift_ppm):
+                rb.drop("clock_fault_full")
+            self._chaos(t, i, f.kind, f.target, "end")
+        elif isinstance(f, FloodFault):
+            self._flood(t, i, f, 0, random.Random(self.plan.seed * 1_000_003 + i))  # type: ignore[union-attr]
+        elif isinstance(f, PoseFault):
+            targets = list(self.robots) if f.target == "*" else [f.target]
+            self._pose_fault(targets, +1)
+            self.queue.push(f.end_s, FAULT, (self._pose_end, i, f))
+        else:
+            self._kill(t, f.target)
+            self.queue.push(f.end_s, FAULT, (self._restart, i, f))
+
+    def _pose_fault(self, targets: list[str], change: int) -> None:
+        for rid in targets:
+            self.no_pose[rid] += change
+
+    def _pose_end(self, t: float, i: int, f: PoseFault) -> None:
+        self._pose_fault(list(self.robots) if f.target == "*" else [f.target], -1)
+        self._chaos(t, i, f.kind, f.target, "end")
+
+    def _kill(self, t: float, target: str) -> None:
+        if target in self.down:
+            self.down[target] += 1
+        if target == "emulator":
+            self.emulator_gen += 1
+            for rid in self.robots:
+                self._note(t, "robot_lost", robot=rid)
+        elif target != "world":
+            self.robots[target].alive = False
+            if target in self.waiting:
+                self.waiting.remove(target)
+            self._note(t, "robot_lost", robot=target)
+
+    def _restart(self, t: float, i: int, f: KillFault) -> None:
+        target = f.target
+        if target in self.down:
+            self.down[target] -= 1
+        if target == "world":
+            pass
+        elif target == "emulator":
+            self.links = assembly.build_links(self.scn, self.seed)  # a new router: from the seed
+            for rid in self.robots:
+                self._note(t, "robot_alive", robot=rid)
+        elif self._connected():
+            self._start(target, t, epoch=_epoch(t))
+            self._note(t, "robot_alive", robot=target)
+        else:
+            self.waiting.append(target)  # it waits for the world's first pose
+        if self._connected():
+            for rid in self.waiting:
+                self._start(rid, t, epoch=_epoch(t))
+                self._note(t, "robot_alive", robot=rid)
+            self.waiting.clear()
+        self._chaos(t, i, f.kind, target, "end")
+
+    def _flood(self, t: float, i: int, f: FloodFault, n: int, rng: random.Random) -> None:
+        """Payload ``n`` of a flood (round-robin over every key, as ``up --chaos``); the next
+        one is queued ``1/rate_hz`` later while the flood lasts."""
+        keys = list(self.flood_keys)
+        key = keys[n % len(keys)]
+        decode = self.flood_keys[key]
+        rid = wire.key_last(key)
+        template = self.valid.get(rid, self.valid[self.scn.order()[0]])[decode]
+        payload = garbage(rng, decode, template)
+        if self.emulator_up:
+            self._garbage(t, key, decode, payload)
+        nxt = f.at_s + (n + 1) / f.rate_hz
+        if nxt < f.end_s:
+            self.queue.push(nxt, FAULT, (self._flood, i, f, n + 1, rng))
+        else:
+            self._chaos(t, i, f.kind, f.target, "end")
+
+    def _garbage(
+        self, t: float, key: str, decode: Callable[[bytes], object], payload: bytes
+    ) -> None:
+        """One flood payload at its receiver's real decoder (a counted drop)."""
+        who, name = self.flood_routes[key]
+        if who == "tx":  # the emulator relays without decoding: the followers decode it
+            self._transmit(t, name, payload)
+            return
+        if who == "none" or (who == "world" and not self.world_up):
+            return
+        if who != "world" and not self.robots[name].alive:
+            return
+        try:
+            decode(payload)
+        except WireError:
+            if who == "world":
+                self.world_drops[name] = self.world_drops.get(name, 0) + 1
+            else:
+                reason = {"rx": "decode_errors", "pose": "pose_malformed",
+                          "clock": "clock_fault_malformed"}[who]  # fmt: skip
+                self.robots[name].drop(reason)
+            return
+        self.garbage_accepted += 1
+
+    # -- the run -----------------------------------------------------------------------------
+
+    def run(
+        self,
+        progress: Callable[[float], None] | None,
+        stop: Callable[[WorldSamples], bool] | None,
+    ) -> float:
+        """Every event in time order; returns the true time the run ended at."""
+        end = self.spec.duration_s
+        for t, kind, item in self.queue:
+            if kind == DELIVER:
+                self._deliver(t, *item)  # type: ignore[misc]
+            elif kind == TICK:
+                self._tick(t, *item)  # type: ignore[misc]
+            elif kind == FAULT:
+                action, *args = item  # type: ignore[misc]
+                action(t, *args)
+            else:
+                self._sample(t)
+                if progress is not None:
+                    progress(t)
+                if stop is not None and stop(self.samples):
+                    end = t
+                    break
+        return end
+
+    def result(self, duration_s: float) -> SimResult:
+        counters = {}
+        for rid, rb in self.robots.items():
+            c = dict(rb.agent.counters)
+            c.update(rb.drops)
+            c.setdefault("decode_errors", 0)
+            c["solver_failures"] = rb.agent.solver_failures
+            counters[rid] = c
+        events = sorted(self.events + list(self.spec.fault_windows), key=lambda e: e["t_s"])
+        link_stats = {link.name: link.stats.as_dict() for link in self.links.values()}
+        spec = self.spec
+        if duration_s < spec.duration_s:
+            spec = assembly.run_spec(self.scn, duration_s)
+        return SimResult(
+            self.scn, spec, self.seed, duration_s, self.ticks, self.samples, counters, events,
+            link_stats, self.chaos, self.world_drops, self.garbage_accepted,
+        )  # fmt: skip
+
+
+def _epoch(t_s: float) -> int:
+    """A restarted agent's epoch: its start in µs of true time (the process shell uses µs
+    of wall time), so epochs grow across restarts."""
+    return round(t_s * 1e6)
 
 
 def simulate(
@@ -84,83 +481,16 @@ def simulate(
     seed: int | None = None,
     duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
+    plan: ChaosPlan | None = None,
+    trace: list[InstantRecord] | None = None,
+    stop: Callable[[WorldSamples], bool] | None = None,
 ) -> SimResult:
-    """Run ``scn`` for ``duration_s`` of virtual time; ``progress`` gets the true time."""
+    """Run ``scn`` for ``duration_s`` of virtual time; ``progress`` gets the true time.
+
+    ``plan``: the chaos plan to inject (checked against ``scn``); ``trace``: a list that gets
+    every agent instant's :class:`InstantRecord` (for the invariants); ``stop``: asked after
+    every ground-truth sample whether the run may end there."""
     seed = scn.seed if seed is None else seed
     duration_s = scn.duration_s if duration_s is None else duration_s
-    period = scn.period_s
-    order = scn.order()
-    world = World({rid: assembly.initial_pose(scn, rid) for rid in order})
-    links = assembly.build_links(scn, seed)
-    robots: dict[str, _Robot] = {}
-    for rid in order:
-        clock = assembly.robot_clock(scn, rid)
-        # The solve-time measurement is the only wall-clock read, and it decides nothing.
-        agent = UnifiedAgent(assembly.agent_spec(scn, rid), epoch=0, timer=time.perf_counter)
-        robots[rid] = _Robot(
-            rid=rid,
-            loop=AgentLoop(agent, clock),
-            mono0=first_tick_mono(clock, period, 0.0),
-            followers=[f for (s, f) in scn.links if s == rid],
-        )
-    ticks: dict[str, list[TickRecord]] = {rid: [] for rid in order}
-    spec = assembly.run_spec(scn, duration_s)
-    samples = new_samples(spec)
-    decode_errors: dict[str, int] = {rid: 0 for rid in order}
-    events: list[dict] = []
-
-    queue = EventQueue(duration_s)
-    push = queue.push
-    for rid, rb in robots.items():
-        push(rb.tick_true_s(0), TICK, (rid, 0))
-    for k in range(grid_size(duration_s, period)):
-        push(k * period, SAMPLE, k)
-
-    for t, kind, item in queue:
-        if kind == DELIVER:
-            receiver, payload = item  # type: ignore[misc]
-            try:
-                msg = decode_state(payload)
-            except WireError:
-                decode_errors[receiver] += 1
-                continue
-            rb = robots[receiver]
-            if not rb.loop.offer(Received(msg, rb.clock.local(t))):
-                rb.drops["inbox_full"] = rb.drops.get("inbox_full", 0) + 1
-        elif kind == TICK:
-            rid, step = item  # type: ignore[misc]
-            rb = robots[rid]
-            pose = world.pose_at(rid, t)
-            sensed = sense(spec, world, rid, t)
-            it = rb.loop.instant(step, rb.clock.local(t), pose, sensed)
-            assert it.command is not None and it.message is not None  # a pose: a core tick
-            world.apply(rid, t, spec.robots[rid].actuate(it.command))
-            est = it.estimate
-            phase = None
-            if est is not None and est.seq is not None:
-                leader = robots[rb.agent.spec.leader_id]  # type: ignore[index]
-                phase = t - leader.tick_true_s(est.seq + est.ahead_steps)
-            if est is not None and est.syn_point:
-                events.append({"t_s": t, "robot": rid, "event": "syn_point", "seq": est.seq})
-            tel = rb.loop.telemetry(it, {})
-            ticks[rid].append(tick_record(rid, step, t, pose, it.command, tel, phase))
-            payload = encode_state(it.message)
-            for f in rb.followers:
-                for t_deliver, delivered in links[(rid, f)].transmit(t, payload):
-                    push(t_deliver, DELIVER, (f, delivered))
-            push(rb.tick_true_s(step + 1), TICK, (rid, step + 1))
-        else:
-            record_sample(spec, world, samples, t)
-            if progress is not None:
-                progress(t)
-
-    counters = {}
-    for rid, rb in robots.items():
-        c = dict(rb.agent.counters)
-        c.update(rb.drops)
-        c["decode_errors"] = decode_errors[rid]
-        c["solver_failures"] = rb.agent.solver_failures
-        counters[rid] = c
-    events = sorted(events + list(spec.fault_windows), key=lambda e: e["t_s"])
-    link_stats = {link.name: link.stats.as_dict() for link in links.values()}
-    return SimResult(scn, spec, seed, duration_s, ticks, samples, counters, events, link_stats)
+    sim = _Sim(scn, seed, duration_s, plan, trace)
+    return sim.result(sim.run(progress, stop))
