@@ -17,7 +17,12 @@ same ones:
   at the next instant's true time (a wall-clock step changes only ``local``, a drift only
   the oscillator's rate from then on);
 * **epochs**: the controller's messages carry the epoch it was made with; a restarted
-  robot is a new ``AgentLoop`` with a new epoch (the leader source retires old ones).
+  robot is a new ``AgentLoop`` with a new epoch (the leader source retires old ones);
+* **the actuators' real velocity**: at its first instant with a pose, and the first after
+  a blind spell, the controller starts from the velocity the actuators measure, where the
+  shell has it: a restarted agent's robot may still be moving, and a world that was down
+  braked its robots while the commands went nowhere; from a velocity it only believed,
+  the next command could change the real one by more than the acceleration bound.
 
 Times, poses and messages are arguments; nothing here reads a clock or does I/O. The
 inbox and the clock-fault queue may be filled from another thread than the one calling
@@ -71,6 +76,7 @@ class AgentLoop:
         self.inbox_max = inbox_max
         self.clock_faults_max = clock_faults_max
         self.blind = 0  # instants in a row without a pose
+        self._started = False  # an instant with a pose has been
         self._inbox: deque[Received] = deque()
         self._clock_faults: deque[tuple[float, float | None]] = deque()
 
@@ -128,9 +134,11 @@ class AgentLoop:
         local_s: float,
         pose: tuple[float, float, float] | None,
         sensed: Sequence[Sensed] = (),
+        velocity: tuple[float, float] | None = None,
     ) -> Instant:
         """Sampling instant ``step`` at wall-clock reading ``local_s``, with the measured
-        pose (None: none came in time) and what the range sensor sees."""
+        pose (None: none came in time), what the range sensor sees and, where the shell
+        has it, the velocity the actuators measure (odometry)."""
         inbox = [self._inbox.popleft() for _ in range(len(self._inbox))]
         core = self.core
         if pose is None:
@@ -139,6 +147,11 @@ class AgentLoop:
             est = core.tick_without_pose(step, local_s, inbox, brake)
             return Instant(step, local_s, core.velocity if brake else None, None, "no_pose",
                            est, None)  # fmt: skip
+        if velocity is not None and (self.blind or not self._started):
+            # Its own commands may not have reached the actuators (a restart, or an outage
+            # the world braked through): control on from what they really do.
+            core.velocity = velocity
+        self._started = True
         self.blind = 0
         res = core.tick(step, local_s, pose, inbox, sensed)
         return Instant(step, local_s, res.command, res.message, res.action, res.estimate, res)

@@ -14,6 +14,7 @@ COMMANDS = {  # name -> "module:attribute" of its click command
     "bench": "synform.cli.bench_cmd:bench",
     "build-solver": "synform.cli.solver_cmd:build_solver",
     "deploy": "synform.cli.deploy_cmd:deploy",
+    "explore": "synform.cli.explore_cmd:explore",
     "emulator": "synform.cli.emulator_cmd:emulator",
     "fault": "synform.cli.fault_cmd:fault",
     "monitor": "synform.cli.monitor_cmd:monitor",

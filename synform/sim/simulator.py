@@ -218,11 +218,11 @@ class _Sim:
         sensed = sense(self.spec, world, rid, t) if posed else ()
         inbox, pending = rb.loop.queued
         held = world.command(rid)
-        it = rb.loop.instant(step, rb.local(t), pose, sensed)
+        it = rb.loop.instant(step, rb.local(t), pose, sensed, held)
         est = it.estimate
         applied = it.command is not None and self._connected()
         if self.trace is not None:
-            self._trace(t, rb, it.command, est, held, inbox, pending)
+            self._trace(t, rb, it.command if applied else None, est, held, inbox, pending)
         if applied:
             truth = pose if pose is not None else world.pose_at(rid, t)
             world.apply(rid, t, self.spec.robots[rid].actuate(it.command))  # type: ignore[arg-type]

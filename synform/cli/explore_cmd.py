@@ -1,0 +1,96 @@
+"""``synform explore``: seeded random fault schedules in virtual time, checked against the
+invariants (docs/reliability.md, "Explore")."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import click
+from rich.table import Table
+
+from synform.cli.common import config_errors, console, err_console, load, set_option
+from synform.observe.run_folder import write_json
+from synform.scenario.schema import Scenario
+from synform.sim.explore import RunReport, explore_run, replay_command, summary
+
+
+@click.command("explore")
+@click.argument("scenario", required=False, default="default")
+@click.option("--runs", type=click.IntRange(min=1), default=20, help="Runs to make.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, help="Run i uses seed SEED + i.")
+@click.option(
+    "--jobs", type=click.IntRange(min=1), default=1, help="Runs simulated in parallel processes."
+)
+@set_option
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the summary (runs, violations with their replay command, throughput) here.",
+)
+@config_errors
+def explore(
+    scenario: str,
+    runs: int,
+    seed: int,
+    jobs: int,
+    overrides: tuple[str, ...],
+    json_path: Path | None,
+) -> None:
+    """Draw a random fault schedule per run from its seed, simulate SCENARIO under it and
+    check the invariants; exit 1 if any was violated."""
+    scn = load(scenario, overrides)
+    seeds = range(seed, seed + runs)
+    t0 = time.perf_counter()
+    reports: list[RunReport] = []
+    for rep in _runs(scn, seeds, jobs):
+        reports.append(rep)
+        for v in rep.violations:
+            err_console.print(
+                f"seed {rep.seed}: {v.invariant} violated"
+                f"{'' if v.robot is None else f' by {v.robot}'}"
+                f"{'' if v.t_s is None else f' at {v.t_s:.2f} s'}: {v.detail}\n"
+                f"  replay: {replay_command(scenario, rep.seed)}",
+                highlight=False,
+                markup=False,
+            )
+    out = summary(scenario, reports, time.perf_counter() - t0)
+    console.print(_table(out))
+    if json_path is not None:
+        write_json(json_path, out)
+    sys.exit(1 if out["violations"] else 0)
+
+
+def _runs(scn: Scenario, seeds: range, jobs: int) -> Iterator[RunReport]:
+    """Each seed's run, in seed order; ``jobs`` > 1 spreads them over processes."""
+    if jobs == 1:
+        yield from map(explore_run, [scn] * len(seeds), seeds)
+        return
+    with ProcessPoolExecutor(jobs) as pool:
+        yield from pool.map(explore_run, [scn] * len(seeds), seeds)
+
+
+def _table(out: dict) -> Table:
+    t = Table(title=f"explore {out['scenario']}: {out['runs']} runs", show_header=False)
+    drawn = ", ".join(f"{k} {n}" for k, n in out["faults_drawn"].items())
+    rows = [
+        ("faults drawn", f"{out['faults']} ({drawn})"),
+        ("invariants", ", ".join(out["invariants"])),
+        ("violations", str(len(out["violations"]))),
+        ("worst recovery", _s(out["worst_recovery_s"])),
+        ("worst re-settle", f"{_s(out['worst_resettle_s'])} (bound {out['resettle_bound_s']:g} s)"),
+        ("simulated / wall", f"{out['simulated_s']:.0f} s / {out['wall_s']:.0f} s"),
+        ("throughput", f"{out['sim_per_wall']:.1f} simulated s per wall-clock s"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    return t
+
+
+def _s(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f} s"
