@@ -15,6 +15,7 @@ import random
 import time
 import traceback
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,7 +38,7 @@ from synform.sim_world.records import WorldSamples
 # What a run may draw (docs/reliability.md, "Explore"). Times are true times of the run.
 RANGES: dict[str, Any] = {
     "faults": (1, 4),  # faults per run
-    "at_s": (5.0, 30.0),  # when each starts
+    "at_s": (5.0, 25.0),  # when each starts
     "down_s": (0.1, 3.0),  # kill: dead this long
     "step_s": (-5.0, 5.0),  # clock: wall-clock step
     "drift_ppm": (-100.0, 100.0),  # clock: new drift (half the faults)
@@ -63,46 +64,49 @@ class RunReport:
     violations: list[Violation] = field(default_factory=list)
 
 
-def _u(rng: random.Random, name: str) -> float:
-    lo, hi = RANGES[name]
-    return round(rng.uniform(lo, hi), 2)
+def draw_faults(
+    rng: random.Random, scn: Scenario, ranges: Mapping[str, Any] = RANGES
+) -> list[dict]:
+    """A fault schedule within ``ranges``: process and clock faults as chaos-plan entries,
+    link faults as the scenario's ``network.faults`` entries (``kind = "link"``), in time
+    order."""
 
+    def _u(name: str) -> float:
+        lo, hi = ranges[name]
+        return round(rng.uniform(lo, hi), 2)
 
-def draw_faults(rng: random.Random, scn: Scenario) -> list[dict]:
-    """A fault schedule: process and clock faults as chaos-plan entries, link faults as
-    the scenario's ``network.faults`` entries (``kind = "link"``), in time order."""
     robots = list(scn.robots)
     followers = [f for _, f in scn.links]
     out = []
-    for _ in range(rng.randint(*RANGES["faults"])):
+    for _ in range(rng.randint(*ranges["faults"])):
         kind = rng.choice(KINDS)
-        at = _u(rng, "at_s")
+        at = _u("at_s")
         if kind == "kill":
             target = rng.choice([*robots, "emulator", "world"])
-            out.append({"kind": kind, "at_s": at, "target": target, "down_s": _u(rng, "down_s")})
+            out.append({"kind": kind, "at_s": at, "target": target, "down_s": _u("down_s")})
         elif kind == "clock":
             f = {"kind": kind, "at_s": at, "target": rng.choice(robots)}
-            f["step_s"] = _u(rng, "step_s") or 1.0
+            f["step_s"] = _u("step_s") or 1.0
             if rng.random() < 0.5:
-                f["drift_ppm"] = _u(rng, "drift_ppm")
+                f["drift_ppm"] = _u("drift_ppm")
             out.append(f)
         elif kind == "flood":
-            out.append({"kind": kind, "at_s": at, "for_s": _u(rng, "flood_s"),
-                        "rate_hz": _u(rng, "rate_hz")})  # fmt: skip
+            out.append({"kind": kind, "at_s": at, "for_s": _u("flood_s"),
+                        "rate_hz": _u("rate_hz")})  # fmt: skip
         elif kind == "pose":
             target = rng.choice([*robots, "*"])
-            out.append({"kind": kind, "at_s": at, "target": target, "for_s": _u(rng, "pose_s")})
+            out.append({"kind": kind, "at_s": at, "target": target, "for_s": _u("pose_s")})
         else:
             s, r = rng.choice(scn.links) if followers else ("*", "*")
             change = rng.choice(("loss", "partition", "duplicate", "corrupt"))
             value: Any = {
-                "loss": {"model": "bernoulli", "p": _u(rng, "loss_p")},
+                "loss": {"model": "bernoulli", "p": _u("loss_p")},
                 "partition": True,
                 "duplicate": 0.5,
                 "corrupt": 0.5,
             }[change]
             out.append({"kind": "link", "at_s": at, "match": f"{s}->{r}",
-                        "for_s": _u(rng, "link_s"), change: value})  # fmt: skip
+                        "for_s": _u("link_s"), change: value})  # fmt: skip
     return sorted(out, key=lambda f: f["at_s"])
 
 
@@ -117,11 +121,13 @@ def fault_end_s(f: dict) -> float:
     return f["at_s"] + f.get("down_s", f.get("for_s", 0.0))
 
 
-def staged(scn: Scenario, faults: list[dict], seed: int) -> tuple[Scenario, ChaosPlan]:
+def staged(
+    scn: Scenario, faults: list[dict], seed: int, bound_s: float = RESETTLE_BOUND_S
+) -> tuple[Scenario, ChaosPlan]:
     """The scenario with the drawn link faults and a duration that leaves room for the
     bound, and the chaos plan of the other faults."""
     last = max((fault_end_s(f) for f in faults), default=0.0)
-    duration = last + RESETTLE_BOUND_S + HOLD_S + scn.period_s
+    duration = last + bound_s + HOLD_S + scn.period_s
     links = tuple(
         FaultCfg.model_validate({k: v for k, v in f.items() if k != "kind"})
         for f in faults
@@ -134,7 +140,7 @@ def staged(scn: Scenario, faults: list[dict], seed: int) -> tuple[Scenario, Chao
     return scn, check_plan(plan, scn, "sim")
 
 
-def bounds(scn: Scenario) -> Bounds:
+def bounds(scn: Scenario, bound_s: float = RESETTLE_BOUND_S) -> Bounds:
     c = scn.controller
     return Bounds(
         period_s=scn.period_s,
@@ -146,7 +152,7 @@ def bounds(scn: Scenario) -> Bounds:
         clock_faults_max=CLOCK_FAULTS_MAX,
         settle_threshold_m=scn.settle_threshold_m,
         hold_s=HOLD_S,
-        resettle_bound_s=RESETTLE_BOUND_S,
+        resettle_bound_s=bound_s,
     )
 
 
@@ -171,11 +177,17 @@ class _SettledAfter:
         return t >= self.since + self.b.hold_s - 1e-9
 
 
-def explore_run(scn: Scenario, seed: int) -> RunReport:
-    """One run: draw from ``seed``, simulate, check every invariant."""
-    faults = draw_faults(random.Random(seed), scn)
-    run_scn, plan = staged(scn, faults, seed)
-    b = bounds(run_scn)
+def explore_run(
+    scn: Scenario,
+    seed: int,
+    ranges: Mapping[str, Any] = RANGES,
+    bound_s: float = RESETTLE_BOUND_S,
+) -> RunReport:
+    """One run: draw from ``seed`` within ``ranges``, simulate, check every invariant
+    (re-settling within ``bound_s`` of the last fault)."""
+    faults = draw_faults(random.Random(seed), scn, ranges)
+    run_scn, plan = staged(scn, faults, seed, bound_s)
+    b = bounds(run_scn, bound_s)
     last = max(fault_end_s(f) for f in faults)
     trace: list[InstantRecord] = []
     t0 = time.perf_counter()
@@ -199,7 +211,9 @@ def replay_command(scenario: str, seed: int) -> str:
     return f"synform explore {scenario} --runs 1 --seed {seed}"
 
 
-def summary(scenario: str, reports: list[RunReport], wall_s: float) -> dict[str, Any]:
+def summary(
+    scenario: str, reports: list[RunReport], wall_s: float, bound_s: float = RESETTLE_BOUND_S
+) -> dict[str, Any]:
     """The JSON of ``synform explore``."""
     kinds = Counter(fault_name(f) for r in reports for f in r.faults)
     simulated = sum(r.simulated_s for r in reports if math.isfinite(r.simulated_s))
@@ -225,7 +239,7 @@ def summary(scenario: str, reports: list[RunReport], wall_s: float) -> dict[str,
             for r in reports
             for v in r.violations
         ],
-        "resettle_bound_s": RESETTLE_BOUND_S,
+        "resettle_bound_s": bound_s,
         "worst_resettle_s": max(resettles, default=None),
         "worst_recovery_s": max(worst, default=None),
         "simulated_s": simulated,
