@@ -50,7 +50,7 @@ RANGES: dict[str, Any] = {
 }
 KINDS = ("kill", "clock", "flood", "pose", "link")
 HOLD_S = 3.0  # re-settled: under the threshold for this long (as the bundled plans)
-RESETTLE_BOUND_S = 120.0  # the stated bound on re-settling after the last fault
+RESETTLE_BOUND_S = 300.0  # the stated bound on re-settling after the last fault (docs)
 
 
 @dataclass
