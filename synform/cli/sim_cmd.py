@@ -18,7 +18,7 @@ from synform.cli.common import (
     set_option,
 )
 from synform.observe.run_folder import write_json, write_run
-from synform.observe.summary import links_table, summary_table
+from synform.observe.summary import chaos_table, links_table, summary_table
 from synform.scenario.chaos_plan import ChaosError, load_plan
 from synform.sim.simulator import simulate
 
@@ -86,6 +86,8 @@ def sim(
     links = links_table(metrics["links"])
     if links is not None:
         console.print(links)
+    if "chaos" in metrics:
+        console.print(chaos_table(metrics["chaos"]))
     if json_path is not None:
         write_json(json_path, metrics)
     if out_dir is not None:

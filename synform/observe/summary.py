@@ -98,3 +98,21 @@ def links_table(links: Mapping[str, Mapping]) -> Table | None:
             f"{_f(d['mean'], '{:.3f}')}/{_f(d['max'], '{:.3f}')}",
         )
     return t
+
+
+def chaos_table(entries: Iterable[Mapping]) -> Table:
+    """One row per injected fault: when, and how the formation recovered."""
+    t = Table(title="chaos")
+    for col in ("#", "fault", "target", "t s", "end s", "recovery s", "peak error m"):
+        t.add_column(col, justify="left" if col in ("fault", "target") else "right")
+    for e in entries:
+        t.add_row(
+            str(e["index"]),
+            e["fault"],
+            e["target"],
+            _f(e["t_s"]),
+            _f(e["end_s"]),
+            "never" if e["recovery_s"] is None else _f(e["recovery_s"]),
+            _f(e["peak_error_m"], "{:.3f}"),
+        )
+    return t
