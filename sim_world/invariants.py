@@ -18,8 +18,8 @@ enough to replay). The invariants (docs/reliability.md, "Explore"):
 * ``bounded_memory``: the inbox, the pending clock faults and the remembered retired
   epochs never exceed their caps;
 * ``garbage_refused``: no flood payload was accepted by a decoder;
-* ``resettle``: after the last fault every follower is back under the settle threshold
-  (and stays there ``hold_s``) within the stated bound.
+* ``resettle``: after the last fault every follower is back under the re-settle
+  threshold (and stays there ``hold_s``) within the stated bound.
 
 ``no_exception`` is the explorer's own (a run that raised).
 """
@@ -55,7 +55,7 @@ class Bounds:
     a_w_max_radps2: float
     inbox_max: int
     clock_faults_max: int
-    settle_threshold_m: float
+    resettle_threshold_m: float  # what re-settled means for every follower
     hold_s: float
     resettle_bound_s: float  # the stated bound on re-settling after the last fault
 
@@ -175,7 +175,7 @@ def check_resettle(
     """How long the formation took to re-settle after the last fault (``recovery``'s rule
     from ``last_fault_end_s``), and a violation unless within ``resettle_bound_s``."""
     rec = recovery(
-        t_s, errors_m, last_fault_end_s, last_fault_end_s, b.settle_threshold_m, b.hold_s
+        t_s, errors_m, last_fault_end_s, last_fault_end_s, b.resettle_threshold_m, b.hold_s
     )
     took = rec["recovery_s"]
     if took is not None and took <= b.resettle_bound_s + EPS:

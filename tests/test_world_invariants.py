@@ -23,7 +23,7 @@ B = Bounds(
     a_w_max_radps2=5.0,
     inbox_max=1024,
     clock_faults_max=16,
-    settle_threshold_m=0.1,
+    resettle_threshold_m=0.1,
     hold_s=1.0,
     resettle_bound_s=10.0,
 )

@@ -15,7 +15,13 @@ from rich.table import Table
 from synform.cli.common import config_errors, console, err_console, load, set_option
 from synform.observe.run_folder import write_json
 from synform.scenario.schema import Scenario
-from synform.sim.explore import RunReport, explore_run, replay_command, summary
+from synform.sim.explore import (
+    RunReport,
+    explore_run,
+    replay_command,
+    resettle_threshold_m,
+    summary,
+)
 
 
 @click.command("explore")
@@ -59,7 +65,8 @@ def explore(
                 highlight=False,
                 markup=False,
             )
-    out = summary(scenario, reports, time.perf_counter() - t0)
+    wall_s = time.perf_counter() - t0
+    out = summary(scenario, reports, wall_s, threshold_m=resettle_threshold_m(scn))
     console.print(_table(out))
     if json_path is not None:
         write_json(json_path, out)
@@ -83,7 +90,11 @@ def _table(out: dict) -> Table:
         ("invariants", ", ".join(out["invariants"])),
         ("violations", str(len(out["violations"]))),
         ("worst recovery", _s(out["worst_recovery_s"])),
-        ("worst re-settle", f"{_s(out['worst_resettle_s'])} (bound {out['resettle_bound_s']:g} s)"),
+        (
+            "worst re-settle",
+            f"{_s(out['worst_resettle_s'])} (bound {out['resettle_bound_s']:g} s, "
+            f"under {out['resettle_threshold_m']:g} m)",
+        ),
         ("simulated / wall", f"{out['simulated_s']:.0f} s / {out['wall_s']:.0f} s"),
         ("throughput", f"{out['sim_per_wall']:.1f} simulated s per wall-clock s"),
     ]

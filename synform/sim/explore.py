@@ -140,6 +140,13 @@ def staged(
     return scn, check_plan(plan, scn, "sim")
 
 
+def resettle_threshold_m(scn: Scenario) -> float:
+    """The settle threshold plus ``v_max·δ``: Alg. 3 aligns seqs, not the phase within a
+    period, so a follower's steady error carries up to a period's travel, and a restart
+    or a clock fault may change that phase (docs/reliability.md, "Explore")."""
+    return scn.settle_threshold_m + scn.controller.v_max_mps * scn.period_s
+
+
 def bounds(scn: Scenario, bound_s: float = RESETTLE_BOUND_S) -> Bounds:
     c = scn.controller
     return Bounds(
@@ -150,7 +157,7 @@ def bounds(scn: Scenario, bound_s: float = RESETTLE_BOUND_S) -> Bounds:
         a_w_max_radps2=c.a_w_max_radps2,
         inbox_max=INBOX_MAX,
         clock_faults_max=CLOCK_FAULTS_MAX,
-        settle_threshold_m=scn.settle_threshold_m,
+        resettle_threshold_m=resettle_threshold_m(scn),
         hold_s=HOLD_S,
         resettle_bound_s=bound_s,
     )
@@ -169,7 +176,7 @@ class _SettledAfter:
         if t < self.after_s - 1e-9:
             return False
         worst = max((e[-1] for e in s.formation_error_m.values()), default=0.0)
-        if not worst < self.b.settle_threshold_m:
+        if not worst < self.b.resettle_threshold_m:
             self.since = None
             return False
         if self.since is None:
@@ -212,7 +219,11 @@ def replay_command(scenario: str, seed: int) -> str:
 
 
 def summary(
-    scenario: str, reports: list[RunReport], wall_s: float, bound_s: float = RESETTLE_BOUND_S
+    scenario: str,
+    reports: list[RunReport],
+    wall_s: float,
+    bound_s: float = RESETTLE_BOUND_S,
+    threshold_m: float | None = None,
 ) -> dict[str, Any]:
     """The JSON of ``synform explore``."""
     kinds = Counter(fault_name(f) for r in reports for f in r.faults)
@@ -240,6 +251,7 @@ def summary(
             for v in r.violations
         ],
         "resettle_bound_s": bound_s,
+        "resettle_threshold_m": threshold_m,
         "worst_resettle_s": max(resettles, default=None),
         "worst_recovery_s": max(worst, default=None),
         "simulated_s": simulated,

@@ -9,7 +9,7 @@ across the emulator.
 With a chaos plan (``--chaos``, the format of ``up --chaos``) it injects the plan's faults
 in virtual time, as the distributed shell meets them (docs/reliability.md, "Chaos in
 virtual time"): a killed agent ticks no more and the world's actuator watchdog brakes its
-robot; restarted, it is a new ``AgentLoop`` with a new epoch and its own T = 0; a killed
+robot; restarted, it is a new ``AgentLoop`` with a new epoch on the robot's clock; a killed
 emulator loses every message in flight, relays nothing, carries no pose and no command,
 and the world sees every agent's token vanish; restarted, its links start again from the
 seed; a killed world answers no pose, takes no command and brakes every robot once a
@@ -89,8 +89,7 @@ class _Robot:
 
     rid: str
     loop: AgentLoop
-    t0_s: float  # true time of its T = 0 (its start)
-    mono0: float  # oscillator reading of tick 0
+    mono0: float  # oscillator reading of its tick 0
     followers: list[str]
     drops: dict[str, int] = field(default_factory=dict)
     alive: bool = True
@@ -109,10 +108,7 @@ class _Robot:
         return self.loop.epoch
 
     def tick_true_s(self, step: float) -> float:
-        return self.t0_s + self.clock.true_at_mono(self.mono0 + step * self.agent.spec.mpc.period_s)
-
-    def local(self, t_s: float) -> float:
-        return self.clock.local(t_s - self.t0_s)
+        return self.clock.true_at_mono(self.mono0 + step * self.agent.spec.mpc.period_s)
 
     def drop(self, reason: str) -> None:
         self.drops[reason] = self.drops.get(reason, 0) + 1
@@ -183,15 +179,17 @@ class _Sim:
     # -- agents ------------------------------------------------------------------------------
 
     def _start(self, rid: str, t_s: float, epoch: int) -> None:
-        """Agent ``rid`` starts (T = 0 at ``t_s``): a new incarnation, its first tick queued."""
-        clock = assembly.robot_clock(self.scn, rid)
+        """Agent ``rid`` starts at ``t_s``: a new incarnation, its first instant queued where
+        its wall clock next crosses a multiple of δ. A restart keeps the robot's clock (a
+        process restart does not reset the hardware clock), so its sampling phase too."""
+        old = self.robots.get(rid)
+        clock = assembly.robot_clock(self.scn, rid) if old is None else old.clock
         # The solve-time measurement is the only wall-clock read, and it decides nothing.
         agent = UnifiedAgent(self.specs[rid], epoch=epoch, timer=time.perf_counter)
         rb = _Robot(
             rid=rid,
             loop=AgentLoop(agent, clock),
-            t0_s=t_s,
-            mono0=first_tick_mono(clock, self.period, 0.0),
+            mono0=first_tick_mono(clock, self.period, t_s),
             followers=self.followers[rid],
         )
         self.robots[rid] = rb
@@ -218,7 +216,7 @@ class _Sim:
         sensed = sense(self.spec, world, rid, t) if posed else ()
         inbox, pending = rb.loop.queued
         held = world.command(rid)
-        it = rb.loop.instant(step, rb.local(t), pose, sensed, held)
+        it = rb.loop.instant(step, rb.clock.local(t), pose, sensed, held)
         est = it.estimate
         applied = it.command is not None and self._connected()
         if self.trace is not None:
@@ -240,7 +238,7 @@ class _Sim:
             if self.emulator_up:
                 self._transmit(t, rid, wire.encode_state(it.message))
         if rb.loop.clock_faults_pending:  # as the agent process: at the end of the instant
-            rb.loop.apply_clock_faults(t - rb.t0_s)
+            rb.loop.apply_clock_faults(t)
         self.queue.push(rb.tick_true_s(step + 1), TICK, (rb, step + 1))
 
     def _trace(
@@ -292,7 +290,7 @@ class _Sim:
         except WireError:
             rb.drop("decode_errors")
             return
-        if not rb.loop.offer(Received(msg, rb.local(t))):
+        if not rb.loop.offer(Received(msg, rb.clock.local(t))):
             rb.drop("inbox_full")
         elif msg.sender == rb.agent.spec.leader_id:
             rb.newest_leader_epoch = max(rb.newest_leader_epoch or msg.epoch, msg.epoch)
