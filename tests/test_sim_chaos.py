@@ -7,10 +7,13 @@ each kind, 3-10 s apart; the run is made once and each test reads what its fault
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import pytest
+from click.testing import CliRunner
 
+from synform.cli.main import cli
 from synform.scenario.chaos_plan import ChaosError, check_plan, plan_from_dict
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import SimResult, simulate
@@ -137,3 +140,17 @@ def test_the_same_seed_gives_the_same_metrics_and_another_differs() -> None:
 def test_up_refuses_a_fault_only_sim_can_inject() -> None:
     with pytest.raises(ChaosError, match="fault.2.kind: 'pose' faults run only in synform sim"):
         check_plan(PLAN, TRIO)
+
+
+def test_the_sim_command_takes_a_plan_and_names_a_bad_field(tmp_path) -> None:
+    plan = tmp_path / "plan.toml"
+    plan.write_text('[[fault]]\nkind = "pose"\ntarget = "f1"\nat_s = 2.0\nfor_s = 0.5\n')
+    out = tmp_path / "m.json"
+    args = ["sim", "chaos_trio", "--duration", "6", "--quiet", "--json", str(out)]
+    res = CliRunner().invoke(cli, [*args, "--chaos", str(plan)])
+    assert res.exit_code == 0, res.output
+    [entry] = json.loads(out.read_text())["chaos"]
+    assert (entry["fault"], entry["target"], entry["end_s"]) == ("pose", "f1", 2.5)
+    plan.write_text('[[fault]]\nkind = "kill"\ntarget = "f9"\nat_s = 2.0\n')
+    res = CliRunner().invoke(cli, [*args, "--chaos", str(plan)])
+    assert res.exit_code == 2 and "--chaos: fault.0.target: 'f9' is not a robot" in res.output
