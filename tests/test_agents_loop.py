@@ -60,3 +60,29 @@ def test_a_blind_instant_still_feeds_the_leader_source() -> None:
     assert it.estimate is not None and f1.core.counters["received"] == 1
     tel = f1.telemetry(it, {"x": 1})
     assert tel.action == "no_pose" and tel.command == (0.0, 0.0) and tel.epoch == 7
+
+
+def test_back_from_an_outage_or_a_restart_it_controls_from_the_measured_velocity() -> None:
+    """The world braked the robot to rest while the agent, blind, still believed it moving
+    (its brake commands went nowhere): with the actuators' velocity the first command is
+    within a·δ of it; a restarted agent's first instant too. Without a blind spell the
+    measured velocity is not needed (the agent's own command is what the actuators hold)."""
+    scn = load_scenario(resolve_scenario("default"))  # a 1.5 m/s leader, a·δ = 0.5 m/s
+
+    def _loop(rid: str) -> AgentLoop:
+        return AgentLoop(UnifiedAgent(assembly.agent_spec(scn, rid), epoch=7), SkewedClock())
+
+    a = scn.controller.a_v_max_mps2 * scn.period_s
+    loop, pose = _loop("leader"), (0.0, 0.0, 0.0)
+    for k in range(20):
+        loop.instant(k, 0.1 * k, pose)
+    assert loop.core.velocity[0] > 2 * a
+    loop.instant(20, 2.0, None)  # one instant blind: it still believes it moves
+    it = loop.instant(21, 2.1, pose, velocity=(0.0, 0.0))
+    assert abs(it.command[0]) <= a + 1e-9
+    fresh = _loop("leader")  # restarted while its robot still rolls at 0.5 m/s
+    it = fresh.instant(0, 0.0, pose, velocity=(0.5, 0.0))
+    assert abs(it.command[0] - 0.5) <= a + 1e-9 and it.command[0] > a
+    going = loop.core.velocity
+    it = loop.instant(22, 2.2, pose, velocity=(9.0, 0.0))  # no blind spell: ignored
+    assert abs(it.command[0] - going[0]) <= a + 1e-9
