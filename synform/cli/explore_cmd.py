@@ -12,7 +12,14 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from synform.cli.common import config_errors, console, err_console, load, set_option
+from synform.cli.common import (
+    config_errors,
+    console,
+    err_console,
+    file_option,
+    load,
+    set_option,
+)
 from synform.observe.run_folder import write_json
 from synform.scenario.schema import Scenario
 from synform.sim.explore import (
@@ -32,12 +39,10 @@ from synform.sim.explore import (
     "--jobs", type=click.IntRange(min=1), default=1, help="Runs simulated in parallel processes."
 )
 @set_option
-@click.option(
+@file_option(
     "--json",
     "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the summary (runs, violations with their replay command, throughput) here.",
+    "Write the summary (runs, violations with their replay command, throughput) here.",
 )
 @config_errors
 def explore(
