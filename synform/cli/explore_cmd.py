@@ -10,6 +10,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import click
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from synform.cli.common import (
@@ -59,23 +60,43 @@ def explore(
     seeds = range(seed, seed + runs)
     t0 = time.perf_counter()
     reports: list[RunReport] = []
-    for rep in _runs(scn, seeds, jobs):
-        reports.append(rep)
-        for v in rep.violations:
-            err_console.print(
-                f"seed {rep.seed}: {v.invariant} violated"
-                f"{'' if v.robot is None else f' by {v.robot}'}"
-                f"{'' if v.t_s is None else f' at {v.t_s:.2f} s'}: {v.detail}\n"
-                f"  replay: {replay_command(scenario, rep.seed)}",
-                highlight=False,
-                markup=False,
-            )
-    wall_s = time.perf_counter() - t0
-    out = summary(scenario, reports, wall_s, threshold_m=resettle_threshold_m(scn))
+    with Progress(
+        TextColumn("[bold]explore[/] run"),
+        MofNCompleteColumn(),
+        BarColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("runs", total=runs)
+        for rep in _runs(scn, seeds, jobs):
+            reports.append(rep)
+            bar.advance(task)
+            _print_violations(scenario, rep)
+            if json_path is not None:  # so far: an interrupted exploration keeps its runs
+                write_json(json_path, _summary(scenario, scn, reports, t0))
+    out = _summary(scenario, scn, reports, t0)
     console.print(_table(out))
     if json_path is not None:
         write_json(json_path, out)
     sys.exit(1 if out["violations"] else 0)
+
+
+def _summary(scenario: str, scn: Scenario, reports: list[RunReport], t0: float) -> dict:
+    wall_s = time.perf_counter() - t0
+    return summary(scenario, reports, wall_s, threshold_m=resettle_threshold_m(scn))
+
+
+def _print_violations(scenario: str, rep: RunReport) -> None:
+    for v in rep.violations:
+        err_console.print(
+            f"seed {rep.seed}: {v.invariant} violated"
+            f"{'' if v.robot is None else f' by {v.robot}'}"
+            f"{'' if v.t_s is None else f' at {v.t_s:.2f} s'}: {v.detail}\n"
+            f"  replay: {replay_command(scenario, rep.seed)}",
+            highlight=False,
+            markup=False,
+        )
 
 
 def _runs(scn: Scenario, seeds: range, jobs: int) -> Iterator[RunReport]:
