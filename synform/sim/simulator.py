@@ -90,7 +90,6 @@ class _Robot:
     rid: str
     loop: AgentLoop
     mono0: float  # oscillator reading of its tick 0
-    followers: list[str]
     drops: dict[str, int] = field(default_factory=dict)
     alive: bool = True
     newest_leader_epoch: int | None = None  # of the messages its inbox took in
@@ -190,7 +189,6 @@ class _Sim:
             rid=rid,
             loop=AgentLoop(agent, clock),
             mono0=first_tick_mono(clock, self.period, t_s),
-            followers=self.followers[rid],
         )
         self.robots[rid] = rb
         self.incarnations[(rid, epoch)] = rb
