@@ -34,6 +34,7 @@ from synform.sim_world.invariants import (
     check_resettle,
 )
 from synform.sim_world.records import WorldSamples
+from synform.sim_world.recovery import fault_report
 
 # What a run may draw (docs/reliability.md, "Explore"). Times are true times of the run.
 RANGES: dict[str, Any] = {
@@ -209,7 +210,8 @@ def explore_run(
     violations = check_instants(trace, b) + check_garbage(res.garbage_accepted)
     s = res.samples
     took, late = check_resettle(s.t_s, s.formation_error_m, last, b)
-    chaos = res.metrics.get("chaos", [])
+    # Each fault's recovery by the same threshold (the run ends once it is re-settled).
+    chaos = fault_report(res.chaos or [], s.t_s, s.formation_error_m, b.resettle_threshold_m)
     worst = max((c["recovery_s"] for c in chaos if c["recovery_s"] is not None), default=None)
     return RunReport(seed, faults, res.duration_s, wall, took, worst, violations + late)
 
