@@ -121,8 +121,8 @@ def test_a_flood_is_refused_by_every_decoder_and_counted(run: SimResult) -> None
 
 
 def test_the_same_seed_gives_the_same_metrics_and_another_differs() -> None:
-    scn = load_scenario(resolve_scenario("chaos_trio"), ["duration_s=20"])
-    faults = [{**f, "at_s": f["at_s"] / 3} for f in FAULTS]
+    scn = load_scenario(resolve_scenario("chaos_trio"), ["duration_s=14"])
+    faults = [{**f, "at_s": f["at_s"] / 4} for f in FAULTS]
     plan = check_plan(plan_from_dict({"seed": 1, "fault": faults}), scn, "sim")
 
     def metrics(seed: int) -> dict:
