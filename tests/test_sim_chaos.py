@@ -29,7 +29,7 @@ FAULTS = [
     {"kind": "kill", "target": "emulator", "at_s": 44.0, "down_s": 1.0},
     {"kind": "kill", "target": "world", "at_s": 52.0, "down_s": 1.0},
 ]
-PLAN = check_plan(plan_from_dict({"seed": 1, "hold_s": 3.0, "fault": FAULTS}), TRIO, "sim")
+PLAN = check_plan(plan_from_dict({"seed": 1, "hold_s": 3.0, "fault": FAULTS}), TRIO, shell="sim")
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_a_flood_is_refused_by_every_decoder_and_counted(run: SimResult) -> None
 def test_the_same_seed_gives_the_same_metrics_and_another_differs() -> None:
     scn = load_scenario(resolve_scenario("chaos_trio"), ["duration_s=14"])
     faults = [{**f, "at_s": f["at_s"] / 4} for f in FAULTS]
-    plan = check_plan(plan_from_dict({"seed": 1, "fault": faults}), scn, "sim")
+    plan = check_plan(plan_from_dict({"seed": 1, "fault": faults}), scn, shell="sim")
 
     def metrics(seed: int) -> dict:
         m = simulate(scn, seed=seed, plan=plan).metrics

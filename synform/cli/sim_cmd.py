@@ -69,7 +69,7 @@ def sim(
     plan = None
     if chaos_path is not None:
         try:  # faults must lie within the run as it will be
-            plan = load_plan(chaos_path, scn.model_copy(update={"duration_s": total}), "sim")
+            plan = load_plan(chaos_path, scn.model_copy(update={"duration_s": total}), shell="sim")
         except ChaosError as exc:
             fail(f"--chaos: {exc}")
     with _progress("sim", quiet) as bar:

@@ -138,7 +138,7 @@ def staged(
     scn = scn.model_copy(update={"duration_s": duration, "network": network})
     entries = [f for f in faults if f["kind"] != "link"]
     plan = plan_from_dict({"seed": seed, "hold_s": HOLD_S, "fault": entries})
-    return scn, check_plan(plan, scn, "sim")
+    return scn, check_plan(plan, scn, shell="sim")
 
 
 def resettle_threshold_m(scn: Scenario) -> float:
