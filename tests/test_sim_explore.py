@@ -45,7 +45,8 @@ def test_runs_keep_every_invariant_and_replay_exactly() -> None:
 
 def test_a_violation_is_reported_with_its_seed_and_replay_command(monkeypatch, tmp_path) -> None:
     """A run made to break an invariant (a synthetic report) reaches the output and the
-    JSON with the one command that replays it, and the exit code is 1."""
+    JSON with the one command that replays it (overrides included), and the exit code
+    is 1."""
 
     def broken(scn: object, seed: int) -> RunReport:
         v = Violation("command_bounds", 4.2, "f1", "command (3.0, 0.0) beyond the bounds")
@@ -55,19 +56,18 @@ def test_a_violation_is_reported_with_its_seed_and_replay_command(monkeypatch, t
     monkeypatch.setattr("synform.cli.explore_cmd.explore_run", broken)
     out = tmp_path / "explore.json"
     res = CliRunner().invoke(
-        cli, ["explore", "chaos_trio", "--runs", "3", "--seed", "7", "--json", str(out)]
-    )
+        cli,
+        ["explore", "chaos_trio", "--set", "settle_threshold_m=0.3", "--runs", "3", "--seed", "7",
+         "--json", str(out)],
+    )  # fmt: skip
     assert res.exit_code == 1, res.output
     assert "seed 8: command_bounds violated by f1 at 4.20 s" in res.output
-    assert "replay: synform explore chaos_trio --runs 1 --seed 8" in res.output
+    replay = "synform explore chaos_trio --set settle_threshold_m=0.3 --runs 1 --seed 8"
+    assert f"replay: {replay}" in res.output
     data = json.loads(out.read_text())
     assert data["runs"] == 3 and data["seeds"] == [7, 8, 9]
     [v] = data["violations"]
-    assert (v["seed"], v["invariant"], v["replay"]) == (
-        8,
-        "command_bounds",
-        "synform explore chaos_trio --runs 1 --seed 8",
-    )
+    assert (v["seed"], v["invariant"], v["replay"]) == (8, "command_bounds", replay)
     assert data["simulated_s"] == 60.0 and data["wall_s"] > 0
 
 

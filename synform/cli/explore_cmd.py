@@ -3,6 +3,7 @@ invariants (docs/reliability.md, "Explore")."""
 
 from __future__ import annotations
 
+import shlex
 import sys
 import time
 from collections.abc import Iterator
@@ -57,6 +58,8 @@ def explore(
     """Draw a random fault schedule per run from its seed, simulate SCENARIO under it and
     check the invariants; exit 1 if any was violated."""
     scn = load(scenario, overrides)
+    # What the replay command names: the scenario and its overrides.
+    scenario = " ".join([scenario, *(f"--set {shlex.quote(o)}" for o in overrides)])
     seeds = range(seed, seed + runs)
     t0 = time.perf_counter()
     reports: list[RunReport] = []
