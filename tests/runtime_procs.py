@@ -76,6 +76,32 @@ class Procs:
                 os.kill(pid, signal.SIGKILL)
 
 
+def run_to_end(args: list[str], timeout_s: float = 300.0) -> tuple[int, str, list[int]]:
+    """Run ``args`` (one whole run, e.g. ``synform up``) to its end: (exit code, stderr,
+    its processes still alive after it), every one of them killed afterwards."""
+    p = Procs()
+    proc = p.start(args)
+    try:
+        _, err = proc.communicate(timeout=timeout_s)
+        leftovers = p.leftovers()
+    finally:
+        p.cleanup()
+    return proc.returncode, err, leftovers
+
+
+def put_paced(publisher, payloads: list[bytes], every_s: float) -> list[float]:
+    """Put ``payloads`` one every ``every_s`` (on schedule, not after each other's drift);
+    the monotonic time each one left at."""
+    sent_at = []
+    next_s = time.monotonic()
+    for payload in payloads:
+        next_s += every_s
+        time.sleep(max(0.0, next_s - time.monotonic()))
+        sent_at.append(time.monotonic())
+        publisher.put(payload)
+    return sent_at
+
+
 class Lines:
     """All lines of a text stream, collected by a background thread."""
 

@@ -36,7 +36,7 @@ import json
 from pathlib import Path
 
 import pytest
-from runtime_procs import synform
+from runtime_procs import run_to_end, synform
 from syn_bounds import instants_for
 
 from synform.runtime.transport import free_endpoint
@@ -84,21 +84,13 @@ def calm_bound_s(f: dict) -> float:
 
 @pytest.fixture(scope="module")
 def chaos_run(tmp_path_factory):
-    from runtime_procs import Procs
-
-    p = Procs()
     tmp = tmp_path_factory.mktemp("chaos")
-    up = p.start(
+    rc, err, leftovers = run_to_end(
         synform("up", "chaos_trio", "--chaos", str(PLAN),
                 "--listen", free_endpoint(), "--json", str(tmp / "m.json"),
                 "--out", str(tmp / "run"), "--quiet")
     )  # fmt: skip
-    try:
-        _, err = up.communicate(timeout=300)
-        leftovers = p.leftovers()
-    finally:
-        p.cleanup()
-    yield up.returncode, err, json.loads((tmp / "m.json").read_text()), tmp / "run", leftovers
+    return rc, err, json.loads((tmp / "m.json").read_text()), tmp / "run", leftovers
 
 
 def _fault(m: dict, kind: str, target: str) -> dict:

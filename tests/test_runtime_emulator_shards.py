@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from runtime_procs import synform
+from runtime_procs import put_paced, synform
 from scipy import stats as sps
 
 from synform import assembly, wire
@@ -124,12 +124,7 @@ def test_a_link_across_the_mesh_is_delayed_once(procs, tmp_path: Path) -> None:
         before = _wait_for_shards(at1, 2)
         assert [s["shard"] for s in before] == ["1/2", "2/2"]
         assert [sorted(s["links"]) for s in before] == [["leader->f1"], ["f1->f2", "f2->f3"]]
-        next_s = time.monotonic()
-        for p in payloads:
-            next_s += SEND_EVERY_S
-            time.sleep(max(0.0, next_s - time.monotonic()))
-            sent_at.append(time.monotonic())
-            pub.put(p)
+        sent_at += put_paced(pub, payloads, SEND_EVERY_S)
         deadline = time.monotonic() + WAIT_S
         while any(len(g) < N for g in got.values()) and time.monotonic() < deadline:
             time.sleep(0.05)

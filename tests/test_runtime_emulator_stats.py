@@ -16,7 +16,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from runtime_procs import synform, wait_for_emulator
+from runtime_procs import put_paced, synform, wait_for_emulator
 from scenario_text import star_robots
 from scipy import stats as sps
 
@@ -76,12 +76,7 @@ def test_delays_losses_copies_and_bit_flips_are_the_models(procs, tmp_path: Path
             bus.subscribe(wire.key_rx("demo", rcv, "leader"), on(rcv))
         pub = bus.publisher(wire.key_tx("demo", "leader"))
         wait_for_emulator(bus, timeout_s=WAIT_S)
-        next_s = time.monotonic()
-        for p in payloads:
-            next_s += SEND_EVERY_S
-            time.sleep(max(0.0, next_s - time.monotonic()))
-            sent_at.append(time.monotonic())
-            pub.put(p)
+        sent_at += put_paced(pub, payloads, SEND_EVERY_S)
         deadline = time.monotonic() + WAIT_S
         while any(len(got[r]) < want[r].total() for r in got) and time.monotonic() < deadline:
             time.sleep(0.05)

@@ -34,7 +34,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from runtime_procs import Procs, synform
+from runtime_procs import run_to_end, synform
 from syn_bounds import instants_for
 
 from synform import wire
@@ -65,19 +65,13 @@ def recovery_bound_s(f: dict) -> float:
 
 @pytest.fixture(scope="module")
 def resumed_run(tmp_path_factory):
-    p = Procs()
     tmp = tmp_path_factory.mktemp("resume")
-    up = p.start(
+    rc, err, leftovers = run_to_end(
         synform("up", "chaos_trio", "--set", DURATION, "--chaos", str(PLAN),
                 "--listen", free_endpoint(), "--out", str(tmp / "run"), "--quiet")
     )  # fmt: skip
-    try:
-        _, err = up.communicate(timeout=300)
-        leftovers = p.leftovers()
-    finally:
-        p.cleanup()
     run = tmp / "run"
-    yield up.returncode, err, json.loads((run / "metrics.json").read_text()), run, leftovers
+    return rc, err, json.loads((run / "metrics.json").read_text()), run, leftovers
 
 
 def _ticks(run: Path, rid: str) -> list[dict]:

@@ -44,26 +44,31 @@ def probe_forgery(
     callback thread. ``observer`` must be allowed to receive all of them (the monitor,
     or the router's own session): a subscription the ACL refuses is dropped as silently
     as a put. The puts are plain session puts, as an attacker would send them."""
-    tag = b"synform-probe:" + secrets.token_hex(8).encode() + b":"
-    wanted = {*forged_keys, control_key}
+    # Forged and control puts carry different tags: the router may lawfully relay a
+    # control put (a robot's own ``tx``, delayed onto its followers' ``rx`` keys, which are
+    # among the forged keys), and that copy is not a forgery.
+    tag = b"synform-probe:" + secrets.token_hex(8).encode()
+    forged_tag, control_tag = tag + b":forged:", tag + b":control:"
+    forged = set(forged_keys)
     seen: set[str] = set()
     control_rounds: set[int] = set()  # which rounds' control puts have arrived
     changed = threading.Condition()
 
     def on_sample(key: str, payload: bytes) -> None:
-        if not payload.startswith(tag) or key not in wanted:
-            return
-        with changed:
-            seen.add(key)
-            if key == control_key:
-                control_rounds.add(int(payload.removeprefix(tag)))
+        if key == control_key and payload.startswith(control_tag):
+            with changed:
+                control_rounds.add(int(payload.removeprefix(control_tag)))
                 changed.notify_all()
+        elif key in forged and payload.startswith(forged_tag):
+            with changed:
+                seen.add(key)
 
     def put_round(n: int) -> bool:
         """Put on every forged key, then on the control, tagged with round ``n``; True
         once that control put came."""
-        for key in (*forged_keys, control_key):
-            sender.put(key, tag + str(n).encode())
+        for key in forged_keys:
+            sender.put(key, forged_tag + str(n).encode())
+        sender.put(control_key, control_tag + str(n).encode())
         with changed:
             return changed.wait_for(lambda: n in control_rounds, timeout=0.05)
 
