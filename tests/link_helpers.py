@@ -36,3 +36,14 @@ def send(lk: Link, n: int, interval_s: float = PERIOD_S, payload: bytes = b"stat
 
 def delays_s(traffic: list) -> list[float]:
     return [t - sent for sent, copies in traffic for t, _ in copies]
+
+
+def due_times(lk: Link, sent_at: list[float], payloads: list[bytes]) -> dict[bytes, float]:
+    """Each payload's due delivery time under the seeded model ``lk`` for the send times
+    ``sent_at`` (monotonic s, as a real emulator got them), on the same clock."""
+    t0 = sent_at[0]
+    return {
+        p: at + t0
+        for s, p in zip(sent_at, payloads, strict=True)
+        for at, _ in lk.transmit(s - t0, p)
+    }

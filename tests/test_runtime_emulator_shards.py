@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from link_helpers import due_times
 from runtime_procs import put_paced, synform
 from scipy import stats as sps
 
@@ -134,11 +135,7 @@ def test_a_link_across_the_mesh_is_delayed_once(procs, tmp_path: Path) -> None:
         assert {k for _, k, _ in copies} == {"synform/demo/rx/f2/f1"}, where
         assert Counter(p for _, _, p in copies) == Counter(payloads), where  # once, same bytes
     link = assembly.build_links(scn, scn.seed)[("f1", "f2")]
-    due = {
-        p: at + sent_at[0]
-        for s, p in zip(sent_at, payloads, strict=True)
-        for at, _ in link.transmit(s - sent_at[0], p)
-    }
+    due = due_times(link, sent_at, payloads)
     drawn = [due[p] - s for s, p in zip(sent_at, payloads, strict=True)]
     dist = sps.uniform(loc=MIN_S, scale=MAX_S - MIN_S)
     assert sps.kstest(drawn, dist.cdf).statistic < np.sqrt(np.log(2e4) / (2 * N))

@@ -16,6 +16,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from link_helpers import due_times
 from runtime_procs import put_paced, synform, wait_for_emulator
 from scenario_text import star_robots
 from scipy import stats as sps
@@ -108,11 +109,7 @@ def test_delays_losses_copies_and_bit_flips_are_the_models(procs, tmp_path: Path
     # (it got each message after we sent it). How much later transport and scheduling make
     # it depends on the machine's load: `synform bench emulator` measures that, not a test.
     f1 = assembly.build_links(scn, scn.seed)[("leader", "f1")]
-    due = {
-        p: at + sent_at[0]
-        for s, p in zip(sent_at, payloads, strict=True)
-        for at, _ in f1.transmit(s - sent_at[0], p)
-    }
+    due = due_times(f1, sent_at, payloads)
     drawn = [due[p] - s for s, p in zip(sent_at, payloads, strict=True)]
     assert sps.kstest(drawn, sps.uniform(loc=0.0, scale=MAX_DELAY_S).cdf).pvalue > 1e-3
     assert [p for t, p in got["f1"] if t < due[p] - 1e-3] == []
