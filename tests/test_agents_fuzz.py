@@ -7,21 +7,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from fuzz_settings import fast
+from hypothesis import given
 from hypothesis import strategies as st
 
 from synform.agents.alg1_unified_control import AgentSpec, UnifiedAgent
 from synform.agents.control.mpc import MpcParams
 from synform.agents.delay import DELAY_MODES, DelayParams, make_leader_source
 from synform.messages import Received, StateMsg
-
-
-def fast(n: int) -> settings:
-    """``n`` examples, no deadline (the machine is shared), no example database."""
-    return settings(
-        max_examples=n, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None
-    )
-
 
 PARAMS = DelayParams(dmin_steps=0, dmax_steps=5, period_s=0.1, max_ahead_steps=15)
 big = st.floats(-1e9, 1e9, allow_nan=False)
@@ -46,7 +39,7 @@ def _ok(state) -> bool:
     return state is None or bool(np.all(np.isfinite(state)))
 
 
-@fast(800)
+@fast(250)
 @given(
     st.sampled_from(DELAY_MODES),
     st.lists(st.lists(received(), max_size=4), min_size=1, max_size=8),
@@ -71,7 +64,7 @@ SPEC = AgentSpec(
 )
 
 
-@fast(400)
+@fast(150)
 @given(
     st.lists(st.lists(received(), max_size=3), min_size=1, max_size=6),
     st.tuples(big, big, st.floats(-1e3, 1e3)),

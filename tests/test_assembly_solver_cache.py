@@ -21,6 +21,9 @@ def _compiled(p: MpcParams) -> MpcController:
 
 
 ARGS = ((1.0, 0.5, 0.2), (0.5, 0.0), (1.0, 0.1), 1.0, 0.5)
+# What the cache does is independent of the problem's size: the tests that compile a
+# problem of their own use a short horizon without object slots (seconds to compile).
+SMALL = MpcParams(horizon=3, avoid_slots=0)
 
 
 def test_compiled_solver_is_cached_and_agrees_with_the_interpreted_one() -> None:
@@ -35,8 +38,8 @@ def test_compiled_solver_is_cached_and_agrees_with_the_interpreted_one() -> None
 
 
 def test_a_different_problem_gets_a_different_binary() -> None:
-    a = _compiled(MpcParams()).backend
-    b = _compiled(MpcParams(horizon=11)).backend
+    a = _compiled(SMALL).backend
+    b = _compiled(dataclasses.replace(SMALL, horizon=4)).backend
     assert a != b
 
 
@@ -45,7 +48,7 @@ def test_without_a_compiler_the_interpreted_solver_is_used(monkeypatch, tmp_path
     monkeypatch.setenv("SYNFORM_CACHE_DIR", str(tmp_path))
     mpc_solver.cache_clear()
     try:
-        ctrl = _compiled(dataclasses.replace(MpcParams(), max_iter=24))
+        ctrl = _compiled(dataclasses.replace(SMALL, max_iter=24))
         assert "interpreted" in ctrl.backend and "no C compiler" in ctrl.backend
         assert ctrl.solve(*ARGS).ok
         assert not list(tmp_path.iterdir())
@@ -56,7 +59,7 @@ def test_without_a_compiler_the_interpreted_solver_is_used(monkeypatch, tmp_path
 def test_a_cached_library_loads_without_a_compiler(monkeypatch, tmp_path) -> None:
     """An image ships its solvers prebuilt and no compiler: the cache must still serve."""
     monkeypatch.setenv("SYNFORM_CACHE_DIR", str(tmp_path))
-    p = dataclasses.replace(MpcParams(), max_iter=23)
+    p = dataclasses.replace(SMALL, max_iter=23)
     mpc_solver.cache_clear()
     try:
         built = _compiled(p).backend

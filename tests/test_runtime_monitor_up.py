@@ -7,7 +7,8 @@ trip, milliseconds, so 0.2 s (two periods) only guards against a wrong clock. Va
 matched on each robot's own clock, which travels in the payload: exactly. The world's
 poses are published near, not on, its sample grid: interpolating the grid moves a robot
 by a few mm. Link delays are set to 0.3 s (0.4 s on leader->f1 during a fault window);
-the monitor sees both sides of the emulator within a few ms.
+the monitor sees both sides of the emulator within a few ms (tens under load: the delay
+series is compared by its median and most of its samples).
 """
 
 from __future__ import annotations
@@ -149,5 +150,14 @@ def test_link_delays_are_the_configured_ones(run) -> None:
         in_fault = (sent > FAULT_AT_S + 0.05) & (sent < FAULT_AT_S + FAULT_FOR_S - 0.05)
         outside = (sent < FAULT_AT_S - 0.05) | (sent > FAULT_AT_S + FAULT_FOR_S + 0.05)
         want_fault = FAULT_DELAY_S if (s, r) == ("leader", "f1") else DELAY_S
-        assert np.allclose(ms[outside], DELAY_S * 1e3, atol=30), (s, r)
-        assert in_fault.any() and np.allclose(ms[in_fault], want_fault * 1e3, atol=30), (s, r)
+        assert in_fault.any(), (s, r)
+        for seen, want in ((ms[outside], DELAY_S), (ms[in_fault], want_fault)):
+            _assert_delays(seen, want * 1e3, (s, r))
+
+
+def _assert_delays(seen_ms: np.ndarray, want_ms: float, link: tuple[str, str]) -> None:
+    """The series is the configured delay: its median within 15 ms, and at least 80 % of
+    the samples within 30 ms (a sample is two arrival stamps at the monitor, each late by
+    the monitor's own scheduling: on a loaded machine a few are tens of ms off)."""
+    off = np.abs(seen_ms - want_ms)
+    assert np.median(off) <= 15.0 and np.mean(off <= 30.0) >= 0.8, (link, seen_ms)

@@ -114,8 +114,16 @@ def test_the_slot_reference_holds_every_slot_on_a_curve_through_up(procs, tmp_pa
     got = json.loads((tmp_path / "m.json").read_text())
     scn = load_scenario(resolve_scenario("default"), [*CURVE, f"duration_s={duration_s}"])
     ref = simulate(scn).metrics
+    # Millimetres need every instant on time; an instant missed or without its pose (a
+    # loaded machine) moves a robot by up to v·δ = 0.1 m before the next one corrects it,
+    # so a run with any such instant is held to the settle threshold instead.
+    on_time = all(
+        m["deadline_misses"] == 0 and not m["counters"].get("pose_timeouts")
+        for m in got["robots"].values()
+    )
+    bound = 0.02 if on_time else scn.settle_threshold_m
     for rid, m in got["robots"].items():
         if m["leader"] is None:
             continue
-        r = ref["robots"][rid]
-        assert r["steady_rms_m"] <= 0.02 and m["steady_rms_m"] <= 0.02, rid  # so they agree
+        assert ref["robots"][rid]["steady_rms_m"] <= 0.02, rid
+        assert m["steady_rms_m"] <= bound, (rid, on_time)

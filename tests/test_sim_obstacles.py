@@ -87,10 +87,13 @@ def test_without_avoidance_the_formation_hits_the_obstacles():
 def test_default_with_the_leader_behind_its_followers_is_collision_free(
     tmp_path: Path, reference: str
 ) -> None:
+    # The leader has driven through its followers by 7 s (closest approaches at 4-6 s with
+    # either reference over the scenario's 60 s); the slots keep them apart after that.
     out = tmp_path / "m.json"
     res = subprocess.run(
         [sys.executable, "-m", "synform", "sim", "default", "--quiet", "--json", str(out),
          "--set", "robots.leader.pose={x_m=-8.0,y_m=0.0,theta_deg=0.0}",
+         "--set", "duration_s=20",
          "--set", f"controller.reference={reference}"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip

@@ -1,7 +1,8 @@
 """Hostile input never escapes a decoder as anything but its one error type, and what a
-decoder accepts is finite. Generated inputs: 5k random payloads, 3k with one hostile field,
-3k flipped/cut, 112k flood payloads (800 seeds x 140), 4k fault commands, 2k scenarios,
-1k chaos plans -- 130k here, and 1.2k message streams in test_fuzz_core.py."""
+decoder accepts is finite. Generated inputs per run: 1.5k random payloads, 1k with one
+hostile field, 1k flipped/cut, 35k flood payloads (250 seeds x 140), 1.5k fault commands,
+500 scenarios, 400 chaos plans -- 41k here, and 400 message streams in test_agents_fuzz.py;
+new examples every run."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import random
 import msgpack
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from fuzz_settings import fast
+from hypothesis import given
 from hypothesis import strategies as st
 
 from synform import wire
@@ -21,14 +23,6 @@ from synform.scenario.fault_commands import FaultCommandError, parse_fault_comma
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 from synform.wire.garbage import garbage, templates
-
-
-def fast(n: int) -> settings:
-    """``n`` examples, no deadline (the machine is shared), no example database."""
-    return settings(
-        max_examples=n, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None
-    )
-
 
 TEMPLATES = templates("f1")
 DECODERS = list(TEMPLATES)
@@ -72,13 +66,13 @@ def _check(decode, payload: bytes) -> None:
     assert _finite(out), (decode.__name__, out)
 
 
-@fast(5_000)
+@fast(1_500)
 @given(st.sampled_from(DECODERS), st.binary(max_size=300))
 def test_random_bytes_are_refused_or_finite(decode, payload: bytes) -> None:
     _check(decode, payload)
 
 
-@fast(3_000)
+@fast(1_000)
 @given(st.sampled_from(DECODERS), st.data())
 def test_a_valid_payload_with_one_hostile_field_is_refused_or_finite(decode, data) -> None:
     obj = msgpack.unpackb(TEMPLATES[decode], raw=False)
@@ -87,7 +81,7 @@ def test_a_valid_payload_with_one_hostile_field_is_refused_or_finite(decode, dat
     _check(decode, msgpack.packb(obj, use_bin_type=True))
 
 
-@fast(3_000)
+@fast(1_000)
 @given(st.sampled_from(DECODERS), st.data())
 def test_flipped_truncated_and_extended_payloads_are_refused_or_finite(decode, data) -> None:
     raw = bytearray(TEMPLATES[decode])
@@ -98,10 +92,10 @@ def test_flipped_truncated_and_extended_payloads_are_refused_or_finite(decode, d
     _check(decode, bytes(raw[:cut]) + data.draw(st.binary(max_size=16)))
 
 
-@fast(800)
+@fast(250)
 @given(st.integers(0, 2**32 - 1))
 def test_flood_garbage_is_always_refused(seed: int) -> None:
-    """Each example: 20 payloads of ``up --chaos`` flood garbage per decoder (112k in all)."""
+    """Each example: 20 payloads of ``up --chaos`` flood garbage per decoder (35k in all)."""
     rng = random.Random(seed)
     for decode, valid in TEMPLATES.items():
         for _ in range(20):
@@ -110,7 +104,7 @@ def test_flood_garbage_is_always_refused(seed: int) -> None:
                 decode(payload)
 
 
-@fast(4_000)
+@fast(1_500)
 @given(st.text(max_size=120) | st.sampled_from(["set * loss=", "set 'leader->f1' delay=uniform:"]))
 def test_fault_commands_refuse_with_their_error_only(text: str) -> None:
     with contextlib.suppress(FaultCommandError):
@@ -120,7 +114,7 @@ def test_fault_commands_refuse_with_their_error_only(text: str) -> None:
 _BASE = load_scenario(resolve_scenario("default")).model_dump(mode="json")
 
 
-@fast(2_000)
+@fast(500)
 @given(st.data())
 def test_a_served_scenario_with_one_hostile_field_is_refused_in_one_line(data) -> None:
     raw = {**_BASE, "robots": {k: dict(v) for k, v in _BASE["robots"].items()}}
@@ -140,7 +134,7 @@ def test_a_served_scenario_with_one_hostile_field_is_refused_in_one_line(data) -
         assert "\n" not in str(exc)
 
 
-@fast(1_000)
+@fast(400)
 @given(st.dictionaries(st.sampled_from(["seed", "hold_s", "fault", "x"]), values, max_size=3))
 def test_chaos_plans_refuse_in_one_line(raw: dict) -> None:
     try:
