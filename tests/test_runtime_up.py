@@ -21,7 +21,8 @@ those effects cannot change by more than millimetres:
 * every follower settles within the run, and synchronizes, in both shells;
 * the steady-state RMS formation error per follower agrees within 0.02 m (it is set by
   the controller's optimum for the rotating formation, 0.10-0.15 m; timing shifts of a
-  few ms at 1.5 m/s move a robot by < 5 mm);
+  few ms at 1.5 m/s move a robot by < 5 mm) in a run that met every instant (`on_time`),
+  and is under the settle threshold in any run;
 * the leader's final true position agrees within 0.05 m (it follows its virtual leader
   open loop for the whole run, so only start-up and command latency can move it: ~5 mm);
 * the velocity-smoothness bound of the controller holds through the wire (|Δv|/δ ≤ a_max).
@@ -45,6 +46,17 @@ pytestmark = pytest.mark.realtime
 
 SCENARIO = "paper_4_3_envelope"
 DURATION_S = 30.0  # settled by 13.6 s, then the 10 s steady-state window
+
+
+def on_time(metrics: dict) -> bool:
+    """Whether every robot of a run met every sampling instant with its pose. The
+    millimetre tolerances need that: an instant missed or without its pose (a loaded
+    machine) moves a robot by up to v·δ before the next one corrects it, so a run that had
+    any is held to the settle threshold alone."""
+    return all(
+        m["deadline_misses"] == 0 and not m["counters"].get("pose_timeouts")
+        for m in metrics["robots"].values()
+    )
 
 
 @pytest.mark.parametrize("emulators", [1, 2])
@@ -83,7 +95,8 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(
         if m["leader"] is None:
             continue
         assert m["sync_time_s"] is not None and r["sync_time_s"] is not None
-        assert m["steady_rms_m"] == pytest.approx(r["steady_rms_m"], abs=0.02), rid
+        if on_time(got):
+            assert m["steady_rms_m"] == pytest.approx(r["steady_rms_m"], abs=0.02), rid
         assert m["steady_rms_m"] < scn.settle_threshold_m
     w_up, w_sim = read_world(out), read_world(tmp_path / "sim")
     for c in ("leader_x", "leader_y"):
@@ -114,16 +127,9 @@ def test_the_slot_reference_holds_every_slot_on_a_curve_through_up(procs, tmp_pa
     got = json.loads((tmp_path / "m.json").read_text())
     scn = load_scenario(resolve_scenario("default"), [*CURVE, f"duration_s={duration_s}"])
     ref = simulate(scn).metrics
-    # Millimetres need every instant on time; an instant missed or without its pose (a
-    # loaded machine) moves a robot by up to v·δ = 0.1 m before the next one corrects it,
-    # so a run with any such instant is held to the settle threshold instead.
-    on_time = all(
-        m["deadline_misses"] == 0 and not m["counters"].get("pose_timeouts")
-        for m in got["robots"].values()
-    )
-    bound = 0.02 if on_time else scn.settle_threshold_m
+    bound = 0.02 if on_time(got) else scn.settle_threshold_m
     for rid, m in got["robots"].items():
         if m["leader"] is None:
             continue
         assert ref["robots"][rid]["steady_rms_m"] <= 0.02, rid
-        assert m["steady_rms_m"] <= bound, (rid, on_time)
+        assert m["steady_rms_m"] <= bound, rid
