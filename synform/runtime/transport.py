@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 import socket
 import threading
@@ -111,6 +112,26 @@ def client_config(connect: list[str]) -> dict[str, Any]:
         # stall each connection attempt for Zenoh's default 10 s.
         "transport": {"unicast": {"open_timeout": CLIENT_OPEN_TIMEOUT_MS}, **_NO_SHM},
     }
+
+
+# A client's one link to its router is received by one thread: with Zenoh's default of two
+# receiving workers, every sample also wakes the second one, which looks for work to steal
+# (≈ 20 % more CPU per received sample, docs/architecture.md, "Scaling"). Zenoh reads this
+# when a process opens its first session; a ZENOH_RUNTIME of the user's own wins.
+CLIENT_RUNTIME = "(rx: (worker_threads: 1))"
+_RUNTIME_ENV = "ZENOH_RUNTIME"
+
+
+def _open_client(cfg: str) -> Any:
+    """``zenoh.open`` with :data:`CLIENT_RUNTIME` (unless the environment sets its own), not
+    left in the environment for child processes (a router needs its receiving workers)."""
+    if _RUNTIME_ENV in os.environ:
+        return zenoh.open(zenoh.Config.from_json5(cfg))
+    os.environ[_RUNTIME_ENV] = CLIENT_RUNTIME
+    try:
+        return zenoh.open(zenoh.Config.from_json5(cfg))
+    finally:
+        del os.environ[_RUNTIME_ENV]
 
 
 def _init_log() -> None:
@@ -246,7 +267,7 @@ class Bus:
         while True:
             started = time.monotonic()
             try:
-                return cls(zenoh.open(zenoh.Config.from_json5(cfg)))
+                return cls(_open_client(cfg))
             except zenoh.ZError as exc:
                 quick = time.monotonic() - started < CLIENT_OPEN_TIMEOUT_MS / 2000
                 why = [refused(e) for e in connect] if refused is not None and quick else []

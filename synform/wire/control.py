@@ -61,7 +61,7 @@ def decode_state(payload: bytes) -> StateMsg:
     if not isinstance(raw, bytes) or len(raw) != rows * 5 * 8:
         raise WireError(f"traj: expected {rows * 5 * 8} bytes of little-endian float64")
     traj = np.frombuffer(raw, dtype="<f8").reshape(rows, 5).astype(np.float64)
-    if not np.all(np.isfinite(traj)) or np.any(np.abs(traj) > 1e9):
+    if not (np.abs(traj) <= 1e9).all():  # NaN compares false, ±inf exceeds the bound
         raise WireError("traj: non-finite or out-of-range value")
     msg = StateMsg(
         sender=field_str(obj, "robot"),
