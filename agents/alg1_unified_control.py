@@ -144,7 +144,8 @@ class UnifiedAgent:
             if commands is None:
                 action, commands = "brake", self._brake(n)
 
-        self.velocity = (float(commands[0, 0]), float(commands[0, 1]))
+        v0, w0 = commands[0].tolist()
+        self.velocity = (v0, w0)
         msg = StateMsg(
             sender=spec.robot_id,
             epoch=self.epoch,
@@ -178,7 +179,7 @@ class UnifiedAgent:
 
     def _checked(self, sol):
         """``(commands, solve_ms)``; commands None (the caller brakes) if not finite."""
-        if not np.isfinite(sol.commands).all():
+        if not all(math.isfinite(c) for row in sol.commands.tolist() for c in row):
             self.solver_failures += 1
             return None, sol.solve_ms
         return sol.commands, sol.solve_ms

@@ -131,11 +131,11 @@ def slot_twists(
     constant body velocity; where the command changes α steps, and the step is spread over
     the period so that the reference heading stays continuous.
     """
-    omegas = [r[4] for r in rows.tolist()]
-    frames = [slot_frame(r[3], r[4], rho_d, phi_d, blend_mps) for r in rows.tolist()]
+    leader = rows.tolist()
+    frames = [slot_frame(r[3], r[4], rho_d, phi_d, blend_mps) for r in leader]
     out = []
     for k in range(len(frames) - 1):
         alpha, v_s, u_s = frames[k]
         d_alpha = frames[k + 1][0] - alpha  # both within ±90°: no wrapping
-        out.append((v_s, u_s, omegas[k] + d_alpha / period_s))
+        out.append((v_s, u_s, leader[k][4] + d_alpha / period_s))
     return np.array(out, dtype=float).reshape(-1, 3)

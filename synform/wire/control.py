@@ -31,8 +31,9 @@ def state_crc(
     """CRC-32 (zlib) of ``robot ‖ epoch u64 ‖ seq u64 ‖ stime f64 ‖ period f64 ‖ rows u32 ‖
     traj``, little-endian: a flipped bit anywhere that matters is a counted drop, not a
     wrong leader state (msgpack alone still decodes most corrupted payloads)."""
-    head = struct.pack("<QQddI", epoch, seq, stime_s, period_s, rows)
-    return zlib.crc32(traj, zlib.crc32(head, zlib.crc32(robot.encode())))
+    return zlib.crc32(
+        robot.encode() + struct.pack("<QQddI", epoch, seq, stime_s, period_s, rows) + traj
+    )
 
 
 def encode_state(msg: StateMsg) -> bytes:
@@ -60,9 +61,12 @@ def decode_state(payload: bytes) -> StateMsg:
     raw = obj.get("traj")
     if not isinstance(raw, bytes) or len(raw) != rows * 5 * 8:
         raise WireError(f"traj: expected {rows * 5 * 8} bytes of little-endian float64")
-    traj = np.frombuffer(raw, dtype="<f8").reshape(rows, 5).astype(np.float64)
-    if not (np.abs(traj) <= 1e9).all():  # NaN compares false, ±inf exceeds the bound
+    # Checked as Python floats: a few numpy calls cost more than the whole loop (a receiving
+    # agent decodes one per period, its caches cold after sleeping).
+    values = struct.unpack(f"<{rows * 5}d", raw)
+    if not all(-1e9 <= v <= 1e9 for v in values):  # NaN compares false, ±inf is out
         raise WireError("traj: non-finite or out-of-range value")
+    traj = np.array(values).reshape(rows, 5)
     msg = StateMsg(
         sender=field_str(obj, "robot"),
         epoch=field_int(obj, "epoch", 0, 2**63 - 1),
