@@ -124,7 +124,8 @@ _RUNTIME_ENV = "ZENOH_RUNTIME"
 
 def _open_client(cfg: str) -> Any:
     """``zenoh.open`` with :data:`CLIENT_RUNTIME` (unless the environment sets its own), not
-    left in the environment for child processes (a router needs its receiving workers)."""
+    left in the environment for child processes (a router, with a link per process, keeps
+    Zenoh's default)."""
     if _RUNTIME_ENV in os.environ:
         return zenoh.open(zenoh.Config.from_json5(cfg))
     os.environ[_RUNTIME_ENV] = CLIENT_RUNTIME
