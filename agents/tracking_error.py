@@ -92,6 +92,19 @@ def _smoothstep(s: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
 
+def slot_velocity(
+    v_j: Any,
+    w_j: Any,
+    rho_d: Any,
+    phi_d: Any,
+    sin: Callable[[Any], Any] = math.sin,
+    cos: Callable[[Any], Any] = math.cos,
+) -> tuple[Any, Any]:
+    """``(a, b)``: the eq. 5 slot's velocity in its leader's frame while the leader moves at
+    ``(v_j, ω_j)`` (pass ``casadi.sin/cos`` for symbols)."""
+    return v_j + rho_d * w_j * sin(phi_d), -rho_d * w_j * cos(phi_d)
+
+
 def slot_frame(
     v_j: float, w_j: float, rho_d: float, phi_d: float, blend_mps: float
 ) -> tuple[float, float, float]:
@@ -104,8 +117,7 @@ def slot_frame(
     ``blend_mps`` the tangent is undefined or flips: α blends smoothly to 0 (the leader's
     heading) and ``u_s`` carries the sideways motion a unicycle cannot follow.
     """
-    a = v_j + rho_d * w_j * math.sin(phi_d)
-    b = -rho_d * w_j * math.cos(phi_d)
+    a, b = slot_velocity(v_j, w_j, rho_d, phi_d)
     s = _smoothstep(abs(a) / blend_mps)
     alpha = s * math.atan(b / a) if s > 0.0 else 0.0
     c, sn = math.cos(alpha), math.sin(alpha)

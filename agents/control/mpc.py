@@ -1,8 +1,9 @@
 """Receding-horizon controller of Fig. 5, in CasADi: accelerations are the inputs.
 
-State ``(e_x, e_y, e_θ, v_i, ω_i)`` plus the robot's own position and heading (position
-relative to where it is now, for collision avoidance: ``agents.control.avoidance``), controls
-``(a_v, a_ω)``; the sensed objects come last in the parameters. Two references
+State ``(e_x, e_y, e_θ, v_i, ω_i)``, controls ``(a_v, a_ω)``; the parameters start with the
+current state and the robot's heading, and the sensed objects come last. Where the robot will
+be, for collision avoidance, follows from its predicted error and the reference frame's path
+(``agents.control.avoidance``), so avoiding adds no states. Two references
 (``MpcParams.reference``, docs/control.md): ``"paper"`` has Fig. 5's parameters
 ``(v_j, ω_j, ρ_d, φ_d, d)`` for the whole horizon and eq. 11 as the model; ``"slot"`` has
 the slot's ``(v_s, u_s, ω_s)`` for every period, the moving-frame error rates as the model,
@@ -29,13 +30,20 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from synform.agents.control.avoidance import NO, avoidance_cost, object_params
-from synform.agents.tracking_error import error_rates, frame_error_rates
+from synform.agents.control.avoidance import (
+    NO,
+    avoidance_gaps,
+    frame_path,
+    object_params,
+    own_position,
+)
+from synform.agents.tracking_error import error_rates, frame_error_rates, slot_velocity
 
-NX, NU = 8, 2  # states (e_x, e_y, e_θ, v, ω, x, y, θ), controls
+NX, NU = 5, 2  # states (e_x, e_y, e_θ, v, ω), controls
+N_OWN = NX + 1  # parameters x0 and the robot's heading θ_i
 QP_MAX_ITER = 50  # qrqp iterations per SQP step
-NP_PAPER = 5  # parameters after x0: v_j, ω_j, ρ_d, φ_d, d
-NP_STAGE = 3  # slot reference: after x0 and d, (v_s, u_s, ω_s) for each period
+NP_PAPER = 5  # parameters after the own ones: v_j, ω_j, ρ_d, φ_d, d
+NP_STAGE = 3  # slot reference: after the own ones and d, (v_s, u_s, ω_s) for each period
 
 
 @dataclass(frozen=True)
@@ -51,7 +59,7 @@ class MpcParams:
     a_v_max_mps2: float = 5.0
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
-    max_iter: int = 25
+    max_iter: int = 6  # SQP iterations per solve: a bound on its time (real-time iteration)
     reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
     q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
     avoid_slots: int = 4  # sensed objects the controller keeps its distance from
@@ -87,10 +95,6 @@ def _discrete_model(p: MpcParams, rates: Callable, n_par: int) -> ca.Function:
     dt = p.period_s
     v_new = x[3] + u[0] * dt
     w_new = x[4] + u[1] * dt
-    th_mid = x[7] + 0.5 * w_new * dt  # eq. 3 over one period (midpoint heading)
-    pose_next = ca.vertcat(
-        x[5] + v_new * dt * ca.cos(th_mid), x[6] + v_new * dt * ca.sin(th_mid), x[7] + w_new * dt
-    )
 
     def f(e: ca.SX) -> ca.SX:
         return rates(e, v_new, w_new, par)
@@ -101,12 +105,12 @@ def _discrete_model(p: MpcParams, rates: Callable, n_par: int) -> ca.Function:
     k3 = f(e + 0.5 * dt * k2)
     k4 = f(e + dt * k3)
     e_next = e + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new, pose_next)])
+    return ca.Function("step", [x, u, par], [ca.vertcat(e_next, v_new, w_new)])
 
 
 def n_params(p: MpcParams) -> int:
     """Length of the NLP's parameter vector for ``p.reference``, the objects included."""
-    own = NX + NP_PAPER if p.reference == "paper" else NX + 1 + NP_STAGE * p.horizon
+    own = N_OWN + NP_PAPER if p.reference == "paper" else N_OWN + 1 + NP_STAGE * p.horizon
     return own + NO * p.avoid_slots
 
 
@@ -120,34 +124,49 @@ def nlp_solver(p: MpcParams) -> ca.Function:
     par = ca.SX.sym("P", n_params(p))
     if p.reference == "paper":
         step = _discrete_model(p, _paper_rates, NP_PAPER)
-        stages = [par[NX : NX + NP_PAPER]] * n
+        stages = [par[N_OWN : N_OWN + NP_PAPER]] * n
+        v_j, w_j, rho, phi, d = (par[N_OWN + i] for i in range(NP_PAPER))
+        twists = [ca.vertcat(*slot_velocity(v_j, w_j, rho, phi, ca.sin, ca.cos), w_j)] * n
     elif p.reference == "slot":
         step = _discrete_model(p, _slot_rates, NP_STAGE + 1)
-        first = NX + 1
-        stages = [
-            ca.vertcat(par[first + NP_STAGE * k : first + NP_STAGE * (k + 1)], par[NX])
-            for k in range(n)
-        ]
+        d, first = par[N_OWN], N_OWN + 1
+        twists = [par[first + NP_STAGE * k : first + NP_STAGE * (k + 1)] for k in range(n)]
+        stages = [ca.vertcat(twists[k], d) for k in range(n)]
     else:
         raise ValueError(f"controller.reference: unknown {p.reference!r} (use 'paper' or 'slot')")
-    q, r, qn, qv = (ca.DM(w) for w in (p.q, p.r, p.q_terminal, p.q_velocity))
+    q, r, qn, qv = (
+        np.sqrt(np.asarray(w, dtype=float)) for w in (p.q, p.r, p.q_terminal, p.q_velocity)
+    )
+    frames = frame_path(par[:3], par[NX], d, twists, p.period_s)
     objects = par[n_params(p) - NO * p.avoid_slots :]
-    cost = 0
+    track, avoid = [], []  # residuals: the cost is the sum of their squares
     g = [xs[:, 0] - par[:NX]]
     for k in range(n):
-        cost += ca.dot(q, xs[:3, k] ** 2) + ca.dot(r, us[:, k] ** 2)
+        track += [q * xs[:3, k], r * us[:, k]]
         if p.reference == "slot":  # the command c_k against the slot's (v_s, ω_s)
-            cost += ca.dot(qv, (xs[3:5, k + 1] - stages[k][[0, 2]]) ** 2)
+            track.append(qv * (xs[3:, k + 1] - stages[k][[0, 2]]))
         g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], stages[k]))
-        avoid = avoidance_cost(
-            xs[5, k + 1], xs[6, k + 1], k + 1, objects, p.period_s, p.avoid_slots
-        )
-        cost += p.avoid_weight * avoid
-    cost += ca.dot(qn, xs[:3, n] ** 2)
+        px, py = own_position(xs[:3, k + 1], frames[k + 1], d)
+        gaps = avoidance_gaps(px, py, k + 1, objects, p.period_s, p.avoid_slots)
+        avoid.append(np.sqrt(p.avoid_weight) * ca.fmax(gaps, 0))
+    track.append(qn * xs[:3, n])
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
-    nlp = {"x": w, "f": cost, "g": ca.vertcat(*g), "p": par}
+    track, avoid, g = ca.vertcat(*track), ca.vertcat(*avoid), ca.vertcat(*g)
+    nlp = {"x": w, "f": ca.sumsqr(track) + ca.sumsqr(avoid), "g": g, "p": par}
     name = "mpc" if p.reference == "paper" else f"mpc_{p.reference}"
-    return ca.nlpsol(name, _solver_plugin(p), nlp, _options(p))
+    opts = _options(p)
+    if p.solver == "sqp":
+        # The Hessian of the Lagrangian, except that the avoidance penalty's part is its
+        # Gauss-Newton term (positive semidefinite): the exact one is indefinite wherever a
+        # penalty is active, and the QP then wanders.
+        sigma, lam = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
+        jac = ca.jacobian(avoid, w)
+        hess = ca.hessian(sigma * ca.sumsqr(track) + ca.dot(lam, g), w)[0]
+        hess += 2 * sigma * ca.mtimes(jac.T, jac)
+        opts["hess_lag"] = ca.Function(
+            "nlp_hess_l", [w, par, sigma, lam], [hess], ["x", "p", "lam_f", "lam_g"], ["hess"]
+        )
+    return ca.nlpsol(name, _solver_plugin(p), nlp, opts)
 
 
 def _solver_plugin(p: MpcParams) -> str:
@@ -169,8 +188,7 @@ def _options(p: MpcParams) -> dict:
                 "print_header": False,
                 "print_info": False,
                 "error_on_fail": False,
-                # The avoidance penalty is not convex; on rare iterates qrqp then wanders
-                # for thousands of iterations. Capped, the SQP step is just shorter.
+                # A bound on the solve's time (the QPs are convex: see nlp_solver).
                 "max_iter": QP_MAX_ITER,
             },
             "print_header": False,
@@ -218,9 +236,7 @@ class MpcController:
         self._stats = compiled is None  # a compiled solver keeps no statistics
 
         inf = np.inf
-        x_lo = np.tile(
-            [-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps, -inf, -inf, -inf], (n + 1, 1)
-        )
+        x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))
         x_hi = -x_lo
         x_lo[0, 3:], x_hi[0, 3:] = -inf, inf  # the current velocity is given, not bounded
         u_hi = np.tile([p.a_v_max_mps2, p.a_w_max_radps2], (n, 1))
@@ -254,8 +270,8 @@ class MpcController:
         ``objects`` are the sensed objects' slots (``avoidance.object_params``)."""
         p = self.params
         assert p.reference == "paper", "the slot reference is solved by track()"
-        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
-        return self._solve(np.array((*x0, *leader_velocity, rho_d, phi_d, p.d_m)), objects)
+        own = (*error, *own_velocity, heading_rad, *leader_velocity, rho_d, phi_d, p.d_m)
+        return self._solve(np.array(own), objects)
 
     def track(
         self,
@@ -270,12 +286,13 @@ class MpcController:
         p = self.params
         assert p.reference == "slot", "the paper's reference is solved by solve()"
         assert twists.shape == (p.horizon, NP_STAGE)
-        x0 = (*error, *own_velocity, 0.0, 0.0, heading_rad)
-        return self._solve(np.concatenate((x0, (p.d_m,), twists.ravel())), objects)
+        own = (*error, *own_velocity, heading_rad, p.d_m)
+        return self._solve(np.concatenate((own, twists.ravel())), objects)
 
     def _solve(self, own: np.ndarray, objects: np.ndarray | None) -> MpcSolution:
-        """One solve; ``own`` starts with ``x0 = (e, v_i, ω_i, 0, 0, θ_i)``."""
-        n = self.params.horizon
+        """One solve; ``own`` starts with ``x0 = (e, v_i, ω_i)`` and ``θ_i``."""
+        p = self.params
+        n = p.horizon
         par = np.concatenate((own, self._no_objects if objects is None else objects))
         # Warm start: the previous solution shifted one period; its first state is x0.
         w0, prev, nx = self._w_init, self._w0, self._nx_all
@@ -284,6 +301,10 @@ class MpcController:
         w0[NX * n : nx] = prev[NX * n : nx]  # state N again
         w0[nx : nx + NU * (n - 1)] = prev[nx + NU :]  # controls 1..N-1
         w0[nx + NU * (n - 1) :] = prev[-NU:]  # control N-1 again
+        # The velocities those controls give from the current one: the warm start satisfies
+        # the (linear) velocity dynamics, which an iterate cut short then still does.
+        states = w0[:nx].reshape(n + 1, NX)
+        states[1:, 3:] = states[0, 3:] + np.cumsum(w0[nx:].reshape(n, NU), axis=0) * p.period_s
         t0 = self._timer() if self._timer is not None else None
         res = self._solver(
             x0=w0,
@@ -309,9 +330,22 @@ class MpcController:
             self.reset()
         xs = w[: self._nx_all].reshape(n + 1, NX)
         return MpcSolution(
-            commands=xs[1:, 3:5].copy(),
+            commands=self._within_bounds(xs[1:, 3:], par[3:NX]),
             errors=xs[:, :3].copy(),
             solve_ms=solve_ms,
             ok=finite and bool(stats.get("success", False)),
             status=str(stats.get("return_status", "unknown")),
         )
+
+    def _within_bounds(self, commands: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """``commands`` held to the velocity and acceleration bounds from the current velocity.
+
+        A converged solution already is (this changes nothing); an iterate that ran out of
+        iterations may not be, and what the robot is sent must be, whatever the solver did."""
+        p = self.params
+        v_max = np.array((p.v_max_mps, p.w_max_radps))
+        dv_max = np.array((p.a_v_max_mps2, p.a_w_max_radps2)) * p.period_s
+        out, last = np.empty_like(commands), current
+        for k, c in enumerate(commands):
+            last = out[k] = np.clip(np.clip(c, last - dv_max, last + dv_max), -v_max, v_max)
+        return out
