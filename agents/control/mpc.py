@@ -16,7 +16,9 @@ step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
 Fig. 5 puts the R weights on ``W(0,0)``: a typo; they weigh the accelerations here.
 
 The NLP is solved by CasADi's ``sqpmethod`` with the ``qrqp`` QP solver, warm-started
-from the previous solution shifted by one period (or IPOPT, for comparison). The shell may
+from the previous solution shifted by one period, at most ``max_iter`` iterations (a bound on
+the solve's time; the commands sent are held to the bounds whatever iterate comes back), with
+a Gauss-Newton Hessian for the avoidance penalty (or IPOPT, for comparison). The shell may
 hand the controller a compiled twin of :func:`nlp_solver` (``synform.assembly.solver_cache``);
 the core itself never compiles.
 """
