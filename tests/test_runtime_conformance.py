@@ -159,11 +159,13 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
     period = served["period_s"]
     matched = 0
     for t, errs in errors.items():
-        k = round(t / period)
+        # A round is published at or after its grid instant (the world's loop wakes at the
+        # instant, then reads the time), on a loaded machine over half a period after it:
+        # its instant is the last one at or before t.
+        k = math.floor(t / period + 1e-9)
         if k >= len(grid):
             continue
-        lag = t - k * period
-        assert -1e-9 <= lag < period / 2, (t, k)
+        lag = max(t - k * period, 0.0)
         for rid, e in errs.items():
             world_e = grid[k][f"{rid}_formation_error_m"]
             assert abs(e - world_e) <= SPEED_BOUND_MPS * lag + 1e-9, (t, rid, e, world_e)

@@ -5,7 +5,8 @@ the emulator's per-link stats under "links", as the sim shell's does.
 The test waits for conditions, not for times: for the run's true time (the world's pose
 replies) to pass the window, for the emulator to count a loss drop, each with a deadline
 far above what it takes (WAIT_S); the run lasts long enough for two `synform fault` calls
-under load."""
+under load (each starts an interpreter and a Zenoh session: seconds on a loaded machine,
+where the two calls and the waits between them have taken over 17 s)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from synform import wire
 from synform.runtime.transport import Bus, free_endpoint
 
 WAIT_S = 60.0
-DURATION_S = 20.0
+DURATION_S = 45.0
 SCENARIO = f"""
 name = "faults_up"
 duration_s = {DURATION_S}
