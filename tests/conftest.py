@@ -6,7 +6,6 @@ from __future__ import annotations
 import fcntl
 import os
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -16,8 +15,9 @@ from runtime_procs import Procs
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 # Real-time modules that may run at once (pytest-xdist, one module per worker at a time:
-# ``--dist loadscope``). Their fleets mostly sleep, but each needs a core the moment its
-# period starts; two beside one CPU-bound worker keep the 2-core machine's load near 3.
+# ``--dist loadscope``; lanes are taken in ``pytest_runtest_protocol`` below). Their fleets
+# mostly sleep, but each needs a core the moment its period starts; two beside one
+# CPU-bound worker keep the 2-core machine's load near 3.
 REALTIME_LANES = 2
 _REALTIME_MODULES: set[str] = set()
 
@@ -52,29 +52,52 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             _REALTIME_MODULES.add(item.module.__name__)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def realtime_lane(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[None]:
-    """Under pytest-xdist, a module with real-time tests first takes one of
-    ``REALTIME_LANES`` lanes (a file lock shared by the session's workers) and keeps it to
-    its end, module-scoped fleets included; deterministic modules run beside them freely."""
-    if "PYTEST_XDIST_WORKER" not in os.environ or request.module.__name__ not in _REALTIME_MODULES:
-        yield
-        return
-    folder = tmp_path_factory.getbasetemp().parent  # the session's, shared by its workers
-    while True:
-        for lane in range(REALTIME_LANES):
-            f = (folder / f"lane-{lane}").open("a")
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                f.close()
-                continue
-            try:
-                yield
-            finally:
-                fcntl.flock(f, fcntl.LOCK_UN)
-                f.close()
+class _Lanes:
+    """Under pytest-xdist, a module with real-time tests first takes a lane (a file lock
+    shared by the session's workers) and keeps it to its last test's teardown, module-scoped
+    fleets included; a module that sets ``REALTIME_LANES`` (a fleet that fills the machine)
+    takes every lane. Taken before a test's timeout starts: waiting is not the test's time."""
+
+    def __init__(self) -> None:
+        self.held: list = []
+
+    def take(self, folder: Path, n: int) -> None:
+        if n >= REALTIME_LANES:  # all of them, in order: no two takers wait on each other
+            for lane in range(REALTIME_LANES):
+                f = (folder / f"lane-{lane}").open("a")
+                fcntl.flock(f, fcntl.LOCK_EX)
+                self.held.append(f)
             return
-        time.sleep(0.1)  # every lane taken: wait for a module to end
+        while not self.held:
+            for lane in range(REALTIME_LANES):
+                f = (folder / f"lane-{lane}").open("a")
+                try:
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    f.close()
+                    continue
+                self.held.append(f)
+                return
+            time.sleep(0.1)  # every lane taken: wait for a module to end
+
+    def release(self) -> None:
+        for f in self.held:
+            fcntl.flock(f, fcntl.LOCK_UN)
+            f.close()
+        self.held = []
+
+
+_LANES = _Lanes()
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+    module = item.module.__name__
+    laned = "PYTEST_XDIST_WORKER" in os.environ and module in _REALTIME_MODULES
+    if laned and not _LANES.held:
+        # The workers' base folders share the session's parent folder (pytest's tmp plugin).
+        folder = item.config._tmp_path_factory.getbasetemp().parent
+        _LANES.take(folder, getattr(item.module, "REALTIME_LANES", 1))
+    yield
+    if _LANES.held and (nextitem is None or nextitem.module.__name__ != module):
+        _LANES.release()
