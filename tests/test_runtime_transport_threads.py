@@ -2,7 +2,8 @@
 
 Each case runs a client in its own process (Zenoh builds its runtime once per process, at
 its first session), sends one sample to itself through a router in this test's process and
-then lists its own threads.
+then lists its own threads (waiting for the expected number: Tokio's workers name
+themselves when they first run, which on a loaded machine can come after the sample).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from synform.runtime.transport import Bus, free_endpoint
 pytestmark = pytest.mark.realtime
 
 CLIENT = """
-import json, os, sys, threading
+import json, os, sys, threading, time
 from pathlib import Path
 from synform.runtime.transport import Bus
 bus = Bus.client([sys.argv[1]], timeout_s=20)
@@ -29,16 +30,22 @@ pub = bus.publisher("t/echo")
 while not got.is_set():  # the first put may precede the router's knowledge of the subscriber
     pub.put(b"x")
     got.wait(0.05)
-names = [(t / "comm").read_text().strip() for t in Path("/proc/self/task").iterdir()]
-print(json.dumps({"rx": sorted(n for n in names if n.startswith("rx-")),
-                  "env": os.environ.get("ZENOH_RUNTIME")}))
+def rx_threads():
+    names = [(t / "comm").read_text().strip() for t in Path("/proc/self/task").iterdir()]
+    return sorted(n for n in names if n.startswith("rx-"))
+deadline = time.monotonic() + 20  # worker threads name themselves once they run
+while len(rx_threads()) < int(sys.argv[2]) and time.monotonic() < deadline:
+    time.sleep(0.05)
+print(json.dumps({"rx": rx_threads(), "env": os.environ.get("ZENOH_RUNTIME")}))
 os._exit(0)
 """
 
 
-def _client_threads(endpoint: str, env: dict[str, str]) -> dict:
+def _client_threads(endpoint: str, env: dict[str, str], expected: int) -> dict:
+    """The client's receiving threads, once ``expected`` have started (or after 20 s)."""
     out = subprocess.run(
-        [sys.executable, "-c", CLIENT, endpoint], env=env, capture_output=True, text=True,
+        [sys.executable, "-c", CLIENT, endpoint, str(expected)], env=env, capture_output=True,
+        text=True,
         timeout=60, check=True,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -53,12 +60,13 @@ def router():
 
 def test_a_client_receives_on_one_thread_and_its_children_inherit_no_setting(router):
     env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
-    seen = _client_threads(router, env)
+    seen = _client_threads(router, env, 1)
     assert seen["rx"] == ["rx-0"]
     assert seen["env"] is None
 
 
 def test_a_runtime_setting_of_the_users_own_wins(router):
-    seen = _client_threads(router, {**os.environ, "ZENOH_RUNTIME": "(rx: (worker_threads: 3))"})
+    env = {**os.environ, "ZENOH_RUNTIME": "(rx: (worker_threads: 3))"}
+    seen = _client_threads(router, env, 3)
     assert len(seen["rx"]) >= 3
     assert seen["env"] == "(rx: (worker_threads: 3))"
