@@ -12,6 +12,8 @@ import pytest
 from pki import make_pki
 from runtime_procs import Procs
 
+from synform.runtime.transport import PORT_RANGE_ENV
+
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 # Real-time modules that may run at once (pytest-xdist, one module per worker at a time:
@@ -20,6 +22,12 @@ CONFIGS = REPO / "configs"
 # CPU-bound worker keep the 2-core machine's load near 3.
 REALTIME_LANES = 2
 _REALTIME_MODULES: set[str] = set()
+# Each parallel worker picks the ports of its routers in a range of its own, below the
+# kernel's ephemeral range (32768-60999 by default): a port one worker found free and has
+# not bound yet is never another worker's choice.
+if (_WORKER := os.environ.get("PYTEST_XDIST_WORKER", "")).startswith("gw"):
+    _first = 10_000 + 2_000 * int(_WORKER[2:])
+    os.environ.setdefault(PORT_RANGE_ENV, f"{_first}-{_first + 1_999}")
 
 
 @pytest.fixture

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import random
 import re
 import socket
 import threading
@@ -40,12 +41,45 @@ AliveCallback = Callable[[str, bool], None]  # (token key, alive?)
 _log_ready = False
 
 
-def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
-    """``n`` distinct TCP ports on ``host`` that are free right now."""
-    socks = [socket.socket() for _ in range(n)]
+PORT_RANGE_ENV = "SYNFORM_PORT_RANGE"  # "LO-HI": where free ports are picked (else the kernel)
+
+
+def _port_range() -> tuple[int, int] | None:
+    raw = os.environ.get(PORT_RANGE_ENV)
+    if not raw:
+        return None
     try:
-        for sock in socks:
-            sock.bind((host, 0))
+        lo, hi = (int(x) for x in raw.split("-"))
+    except ValueError:
+        raise TransportError(f"{PORT_RANGE_ENV}: {raw!r} is not LO-HI") from None
+    if not 1 <= lo <= hi <= 65535:
+        raise TransportError(f"{PORT_RANGE_ENV}: {raw!r} is not a range of TCP ports")
+    return lo, hi
+
+
+def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
+    """``n`` distinct TCP ports on ``host`` that are free right now: the kernel's choice, or
+    random ones within ``$SYNFORM_PORT_RANGE``. A port is free until someone binds it, so
+    pickers that run at once (parallel test workers) each get a range of their own."""
+    span = _port_range()
+    socks: list[socket.socket] = []
+    try:
+        lo, hi = span if span is not None else (0, -1)
+        candidates = [0] * n if span is None else random.sample(range(lo, hi + 1), k=hi - lo + 1)
+        for port in candidates:
+            if len(socks) == n:
+                break
+            sock = socket.socket()
+            try:
+                sock.bind((host, port))
+            except OSError:
+                sock.close()
+                if span is None:
+                    raise
+                continue
+            socks.append(sock)
+        if len(socks) < n:
+            raise TransportError(f"{PORT_RANGE_ENV}: fewer than {n} free ports in {span}")
         return [sock.getsockname()[1] for sock in socks]
     finally:
         for sock in socks:
