@@ -64,22 +64,25 @@ def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
     span = _port_range()
     socks: list[socket.socket] = []
     try:
-        lo, hi = span if span is not None else (0, -1)
-        candidates = [0] * n if span is None else random.sample(range(lo, hi + 1), k=hi - lo + 1)
-        for port in candidates:
-            if len(socks) == n:
-                break
-            sock = socket.socket()
-            try:
-                sock.bind((host, port))
-            except OSError:
-                sock.close()
-                if span is None:
-                    raise
-                continue
-            socks.append(sock)
-        if len(socks) < n:
-            raise TransportError(f"{PORT_RANGE_ENV}: fewer than {n} free ports in {span}")
+        if span is None:
+            for _ in range(n):
+                socks.append(socket.socket())
+                socks[-1].bind((host, 0))
+        else:
+            ports = list(range(span[0], span[1] + 1))
+            random.shuffle(ports)
+            for port in ports:
+                if len(socks) == n:
+                    break
+                sock = socket.socket()
+                try:
+                    sock.bind((host, port))
+                except OSError:  # taken: try the next
+                    sock.close()
+                    continue
+                socks.append(sock)
+            if len(socks) < n:
+                raise TransportError(f"{PORT_RANGE_ENV}: fewer than {n} free ports in {span}")
         return [sock.getsockname()[1] for sock in socks]
     finally:
         for sock in socks:
