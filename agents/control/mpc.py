@@ -343,11 +343,20 @@ class MpcController:
         """``commands`` held to the velocity and acceleration bounds from the current velocity.
 
         A converged solution already is (this changes nothing); an iterate that ran out of
-        iterations may not be, and what the robot is sent must be, whatever the solver did."""
+        iterations may not be, and what the robot is sent must be, whatever the solver did.
+        On Python floats: per-element numpy calls would cost more than the solve's overhead."""
         p = self.params
-        v_max = np.array((p.v_max_mps, p.w_max_radps))
-        dv_max = np.array((p.a_v_max_mps2, p.a_w_max_radps2)) * p.period_s
-        out, last = np.empty_like(commands), current
-        for k, c in enumerate(commands):
-            last = out[k] = np.clip(np.clip(c, last - dv_max, last + dv_max), -v_max, v_max)
-        return out
+        dv, dw = p.a_v_max_mps2 * p.period_s, p.a_w_max_radps2 * p.period_s
+        v_max, w_max = p.v_max_mps, p.w_max_radps
+        v, w = current.tolist()
+        out = []
+        for cv, cw in commands.tolist():
+            v = _clamp(_clamp(cv, v - dv, v + dv), -v_max, v_max)
+            w = _clamp(_clamp(cw, w - dw, w + dw), -w_max, w_max)
+            out.append((v, w))
+        return np.array(out)
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    """``x`` within ``[lo, hi]``; NaN stays NaN, as with ``np.clip``."""
+    return lo if x < lo else hi if x > hi else x
