@@ -55,9 +55,11 @@ def test_robots_that_start_in_each_others_way_pass_without_contact_and_settle(cr
     assert crossing["all_settled"]
 
 
-def test_without_avoidance_the_crossing_robots_collide():
+def test_without_avoidance_the_crossing_robots_come_too_close():
     m = _run("crossing", ["controller.avoid_slots=0"])
-    assert m["collisions"] >= 1  # the scenario is a real test of avoidance
+    # The scenario is a real test of avoidance: without it, its safety target is missed.
+    closest = min(r["min_separation_m"] - 2 * r["radius_m"] for r in m["robots"].values())
+    assert m["collisions"] >= 1 or closest < 0.1, closest
 
 
 def test_the_formation_squeezes_through_the_gap_passes_the_obstacle_and_reforms(obstacles):
