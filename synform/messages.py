@@ -66,7 +66,8 @@ class Sensed:
 @dataclass(frozen=True, slots=True)
 class PoseMsg:
     """A robot's true pose as the world computed it (world -> agent, monitors), and in a
-    query's reply what its range sensor sees at the same instant."""
+    query's reply (or a pose delivered ahead) what its range sensor sees and the velocity
+    its actuators apply at the same instant."""
 
     robot: str
     x_m: float
@@ -75,6 +76,8 @@ class PoseMsg:
     t_s: float  # the world's true time: for monitors only, never for control
     sensed: tuple[Sensed, ...] = ()
     step: int | None = None  # a pose delivered ahead: the sampling instant it is for
+    # (v, ω) in the robot's frame, as its actuators apply them (its odometry); None: not sent
+    velocity: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -57,6 +57,8 @@ def test_every_payload_round_trips() -> None:
     assert wire.decode_pose(wire.encode_pose(ahead)) == ahead
     both = PoseMsg("f2", 1.0, -2.0, 0.5, 12.3, (Sensed(3.0, 1.0, 0.5),), step=6)
     assert wire.decode_pose(wire.encode_pose(both)) == both
+    moving = PoseMsg("f2", 1.0, -2.0, 0.5, 12.3, step=6, velocity=(0.8, -0.25))
+    assert wire.decode_pose(wire.encode_pose(moving)) == moving
     assert wire.decode_telemetry(wire.encode_telemetry(TEL)) == TEL
 
 
@@ -126,6 +128,37 @@ def test_bad_sensor_rows_are_refused_naming_the_field(sensed: object, field: str
     body = {"robot": "a", "x": 0.0, "y": 0.0, "theta": 0.0, "t": 0.0, "sensed": sensed}
     with pytest.raises(wire.WireError, match=f"^{field}[.:]"):
         wire.decode_pose(_pack({"v": 1, "kind": "pose", **body}))
+
+
+POSE = {"robot": "a", "x": 0.0, "y": 0.0, "theta": 0.0, "t": 0.0}
+
+
+def test_a_pose_without_velocity_decodes_as_before() -> None:
+    """Payloads of worlds that send no velocity (older ones, the periodic publications)."""
+    assert wire.decode_pose(_pack({"v": 1, "kind": "pose", **POSE})).velocity is None
+    nils = {**POSE, "vel": None, "omega": None}
+    assert wire.decode_pose(_pack({"v": 1, "kind": "pose", **nils})).velocity is None
+    # The world's pose publications send none: only replies and poses delivered ahead.
+    obj = msgpack.unpackb(wire.encode_pose(PoseMsg("a", 0.0, 0.0, 0.0, 0.0)))
+    assert "vel" not in obj and "omega" not in obj
+
+
+@pytest.mark.parametrize(
+    ("velocity", "field"),
+    [
+        ({"vel": math.nan, "omega": 0.0}, "vel"),
+        ({"vel": 0.0, "omega": math.inf}, "omega"),
+        ({"vel": 1e9, "omega": 0.0}, "vel"),
+        ({"vel": 0.0, "omega": -1001.0}, "omega"),
+        ({"vel": "1", "omega": 0.0}, "vel"),
+        ({"vel": True, "omega": 0.0}, "vel"),
+        ({"vel": 1.0}, "vel"),  # half a pair
+        ({"vel": None, "omega": 0.5}, "vel"),
+    ],
+)
+def test_bad_velocities_are_refused_naming_the_field(velocity: dict, field: str) -> None:
+    with pytest.raises(wire.WireError, match=f"^{field}:"):
+        wire.decode_pose(_pack({"v": 1, "kind": "pose", **POSE, **velocity}))
 
 
 def test_wrong_kind_or_version_is_refused() -> None:

@@ -52,8 +52,12 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
         p0 = _pose(bus, "leader")
         assert (p0.robot, p0.x_m, p0.y_m) == ("leader", 0.0, 0.0)  # at rest until commanded
         assert p0.sensed == (Sensed(3.0, 0.0, 0.5),)  # its range sensor: the near obstacle
+        assert p0.velocity == (0.0, 0.0)  # its actuators' velocity (odometry)
+        ahead: list[PoseMsg] = []
+        bus.subscribe(wire.key_pose_next("demo", "leader"),
+                      lambda k, p: ahead.append(wire.decode_pose(p)))  # fmt: skip
         cmd = bus.publisher(wire.key_cmd("demo", "leader"))
-        cmd.put(wire.encode_cmd(CommandMsg("leader", 1, 0, 1.0, 0.0)))
+        cmd.put(wire.encode_cmd(CommandMsg("leader", 1, 0, 1.0, 0.0, next_in_s=0.1)))
         for bad in (
             b"\x00garbage",
             msgpack.packb({"v": 1, "kind": "cmd", "robot": "leader", "epoch": 1, "step": 1,
@@ -68,6 +72,10 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
         time.sleep(0.2)
         p2 = _pose(bus, "leader")
         assert 0.1 < p1.x_m < p2.x_m and p1.y_m == 0.0 and p2.theta_rad == 0.0
+        assert p1.velocity == p2.velocity == (1.0, 0.0)
+        # The pose delivered ahead: the instant after the command's, under that command.
+        (a,) = ahead
+        assert a.step == 1 and a.velocity == (1.0, 0.0) and a.t_s < p1.t_s
         _, err = world.communicate(timeout=20)
     assert world.returncode == 0, err
     m = json.loads((tmp_path / "m.json").read_text())

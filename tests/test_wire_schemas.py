@@ -75,7 +75,10 @@ CASES: list[tuple[str, Callable[[bytes], object], list[bytes]]] = [
     (
         "pose",
         wire.decode_pose,
-        [wire.encode_pose(PoseMsg("f1", 1.0, 2.0, 0.5, 3.0, (Sensed(4.0, 5.0, 0.3, 0.1, 0.0),)))],
+        [
+            wire.encode_pose(PoseMsg("f1", 1.0, 2.0, 0.5, 3.0, (Sensed(4.0, 5.0, 0.3, 0.1, 0.0),))),
+            wire.encode_pose(PoseMsg("f1", 1.0, 2.0, 0.5, 3.0, step=4, velocity=(0.7, -0.2))),
+        ],
     ),
     ("scenario", _decode_scenario, [_scenario_payload()]),
     ("fault_command", wire.decode_fault_command, [wire.encode_fault_command("show f1")]),

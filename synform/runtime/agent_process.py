@@ -9,18 +9,19 @@ it samples when its wall clock crosses a multiple of δ (``first_tick_mono``), t
 of its *oscillator*, so drift changes its real period. It never reads another process's
 clock or Zenoh's timestamps; other robots' time reaches it only as ``seq`` and ``stime``.
 
-Each sampling instant: fresh pose -> the messages that arrived since the previous instant
--> ``UnifiedAgent.tick`` -> command to the world, predicted trajectory to ``tx/<self>``,
-telemetry. The command says how far away the next instant is (``next_in_s``), and the world
-answers with the pose there (``world/pose_next/<self>``), so the next instant finds its
-pose waiting (a late one is awaited up to the pose timeout); only an instant whose pose
-nobody asked for (the first one, one after a skipped instant or a missing pose) queries the
-world (``pose_queries``). Zenoh callbacks only validate and enqueue; what an instant does
--- with or without a pose, the blind-tick budget and the safe stop, the bounded inbox,
-live clock faults (``control/clock/<self>``, from ``synform up --chaos``), the last
-command when stopping -- is decided by the pure ``agents.agent_loop.AgentLoop``, the same
-the virtual-time shell drives. Until a first pose arrives the agent holds still (it has
-sent no command, so the world keeps it at rest).
+Each sampling instant: fresh pose (with the velocity the robot's actuators apply, which
+the loop controls from after a restart or a blind spell) -> the messages that arrived since
+the previous instant -> ``UnifiedAgent.tick`` -> command to the world, predicted trajectory
+to ``tx/<self>``, telemetry. The command says how far away the next instant is
+(``next_in_s``), and the world answers with the pose there (``world/pose_next/<self>``), so
+the next instant finds its pose waiting (a late one is awaited up to the pose timeout);
+only an instant whose pose nobody asked for (the first one, one after a skipped instant
+or a missing pose) queries the world (``pose_queries``). Zenoh callbacks only validate and
+enqueue; what an instant does -- with or without a pose, the blind-tick budget and the safe
+stop, the bounded inbox, live clock faults (``control/clock/<self>``, from ``synform up
+--chaos``), the last command when stopping -- is decided by the pure
+``agents.agent_loop.AgentLoop``, the same the virtual-time shell drives. Until a first
+pose arrives the agent holds still (it has sent no command, so the world keeps it at rest).
 """
 
 from __future__ import annotations
@@ -273,8 +274,11 @@ class AgentProcess:
         pose, rtt_ms = self._pose_for(step)
         if pose is None:
             self.drops.drop("pose_timeouts")
-        xyt = None if pose is None else (pose.x_m, pose.y_m, pose.theta_rad)
-        it = self.loop.instant(step, local_s, xyt, pose.sensed if pose is not None else ())
+        if pose is None:
+            it = self.loop.instant(step, local_s, None)
+        else:
+            xyt = (pose.x_m, pose.y_m, pose.theta_rad)
+            it = self.loop.instant(step, local_s, xyt, pose.sensed, pose.velocity)
         if it.command is not None:
             self._command(step, *it.command, next_s)
         if it.message is not None:

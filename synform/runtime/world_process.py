@@ -8,8 +8,11 @@ arrives (``world/pose/<robot>``: the pose an agent gets is as old as the reply's
 and published every period from T = 0 on (the first publication starts the agents). A
 command that names its sender's next sampling instant (``next_in_s``) is answered on
 ``world/pose_next/<robot>`` with the pose there under that command (``pose_ahead``), so an
-agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead"). At
-``duration_s`` the run's record becomes the same metrics and run folder as ``synform sim``'s.
+agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead"). A reply
+and a pose delivered ahead also carry the velocity the robot's actuators apply (the
+actuated command held: its odometry), from which a restarted agent, or one back from a
+blind spell, controls on. At ``duration_s`` the run's record becomes the same metrics and
+run folder as ``synform sim``'s.
 
 All state sits in one :class:`~sim_world.ground_truth.GroundTruth` behind one lock, and
 every time is read under that lock, so the world never reads itself in its past.
@@ -177,7 +180,8 @@ class WorldProcess:
             t = self._now_locked()
             pose = self.gt.pose(rid, t)
             sensed = sense(self.gt.spec, self.gt.world, rid, t)  # the robot's range sensor
-        reply = PoseMsg(rid, *pose, t, sensed)
+            velocity = self.gt.world.command(rid)  # what its actuators apply: its odometry
+        reply = PoseMsg(rid, *pose, t, sensed, velocity=velocity)
         return [(wire.key_pose(self.scn.fleet, rid), wire.encode_pose(reply))]
 
     def _on_cmd(self, key: str, payload: bytes) -> None:
@@ -203,7 +207,9 @@ class WorldProcess:
                 # than one period's worth).
                 sensed = sense(self.gt.spec, self.gt.world, cmd.robot, t_next)
                 pose_next = self.gt.pose_ahead(cmd.robot, t_next)
-                ahead = PoseMsg(cmd.robot, *pose_next, t_next, sensed, step=cmd.step + 1)
+                # The velocity there is the (actuated) command just applied, held until then.
+                velocity = self.gt.world.command(cmd.robot)
+                ahead = PoseMsg(cmd.robot, *pose_next, t_next, sensed, cmd.step + 1, velocity)
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)
         elif ahead is not None and not self._next_pubs[cmd.robot].put_unless_closed(

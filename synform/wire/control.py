@@ -114,6 +114,8 @@ def encode_pose(pose: PoseMsg) -> bytes:
         body["step"] = pose.step
     if pose.sensed:
         body["sensed"] = [[s.x_m, s.y_m, s.radius_m, s.vx_mps, s.vy_mps] for s in pose.sensed]
+    if pose.velocity is not None:
+        body["vel"], body["omega"] = pose.velocity
     return _pack("pose", body)
 
 
@@ -137,6 +139,15 @@ def _sensed(obj: dict) -> tuple[Sensed, ...]:
     return tuple(out)
 
 
+def _velocity(obj: dict) -> tuple[float, float] | None:
+    """The optional ``vel``, ``omega`` pair of a pose reply: both numbers or both nil."""
+    v = field_opt_float(obj, "vel", -MAX_SPEED, MAX_SPEED)
+    w = field_opt_float(obj, "omega", -MAX_SPEED, MAX_SPEED)
+    if (v is None) != (w is None):
+        raise WireError("vel: vel and omega are both numbers or both nil")
+    return None if v is None or w is None else (v, w)
+
+
 def decode_pose(payload: bytes) -> PoseMsg:
     obj = _unpack(payload, "pose")
     return PoseMsg(
@@ -147,6 +158,7 @@ def decode_pose(payload: bytes) -> PoseMsg:
         t_s=field_float(obj, "t"),
         sensed=_sensed(obj),
         step=field_opt_int(obj, "step"),
+        velocity=_velocity(obj),
     )
 
 
