@@ -73,7 +73,7 @@ class PoseMsg:
     x_m: float
     y_m: float
     theta_rad: float
-    t_s: float  # the world's true time: for monitors only, never for control
+    t_s: float  # the world's true time: for monitors, and an agent's start; never control
     sensed: tuple[Sensed, ...] = ()
     step: int | None = None  # a pose delivered ahead: the sampling instant it is for
     # (v, ω) in the robot's frame, as its actuators apply them (its odometry); None: not sent

@@ -1,5 +1,6 @@
 """The agent process's shell logic without a router: a stand-in bus records what it puts,
-and the test hands it the world's poses (docs/protocol.md, "pose")."""
+and the test hands it the world's poses (docs/protocol.md, "pose"); where a first pose
+puts an agent on the run's clock (``run_start``, pure)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ from typing import Any
 import pytest
 
 from synform import assembly, wire
+from synform.agents.clock import SkewedClock, first_tick_mono
 from synform.messages import PoseMsg
-from synform.runtime.agent_process import AgentProcess
+from synform.runtime.agent_process import AgentProcess, run_start
 from synform.scenario.loading import load_scenario, resolve_scenario
 
 TRIO = load_scenario(resolve_scenario("chaos_trio"))  # a 0.5 m/s leader, a·δ = 0.5 m/s
@@ -68,3 +70,53 @@ def test_the_first_instant_controls_from_the_velocity_the_pose_carries(
     (payload,) = bus.endpoints[wire.key_cmd(TRIO.fleet, "leader")].sent
     v = wire.decode_cmd(payload).v_mps
     assert v_lo - 1e-9 <= v <= v_hi + 1e-9
+
+
+def test_a_fresh_run_starts_every_agent_with_the_run() -> None:
+    """The world's T = 0 round (its ``t``: the world's wake-up lateness) places T = 0 at the
+    pose's arrival minus ``t``, and the first instant where the wall clock first reaches a
+    multiple of δ from T = 0, as the sim starts it: with offset 0 that is T = 0 itself."""
+    for offset_s in (0.0, 1.37):
+        clock = SkewedClock(offset_s, 20.0)
+        t0, mono0 = run_start(clock, 0.1, 1000.0, 0.0004)
+        assert t0 == pytest.approx(999.9996, abs=1e-12)
+        assert mono0 == first_tick_mono(clock, 0.1, 0.0)
+    assert run_start(SkewedClock(), 0.1, 1000.0, 0.0004)[1] == 0.0
+
+
+@pytest.mark.parametrize("t_s", [25.0321, 54.75, 84.0999])
+def test_a_restarted_agent_samples_on_its_robots_running_clock(t_s: float) -> None:
+    """Restarted at true time ``t_s`` (its first pose's ``t``), the agent's first instant is
+    the next one at which its robot's wall clock, running all along, reaches a multiple of
+    δ: on the grid of the first incarnation's instants (the same phase), not before ``t_s``
+    and less than δ after it."""
+    clock = assembly.robot_clock(TRIO, "f1")  # offset 1.37 s, 20 ppm
+    delta = TRIO.period_s
+    _, first = run_start(clock, delta, 500.0, 0.0004)
+    t0, mono0 = run_start(clock, delta, 500.0 + t_s, t_s)
+    assert t0 == pytest.approx(500.0)  # the same T = 0 as the first incarnation's
+    k = (mono0 - first) / delta
+    assert k == pytest.approx(round(k), abs=1e-6)
+    true_s = clock.true_at_mono(mono0)
+    assert t_s <= true_s < t_s + delta
+    assert clock.local(true_s) / delta == pytest.approx(round(clock.local(true_s) / delta))
+
+
+def test_the_first_pose_places_the_agent_on_the_run_clock() -> None:
+    """A pose publication of another robot or garbage starts nothing; the agent's own,
+    computed at the world's T = 25 s, sets its true time to 25 s at its arrival."""
+    proc, _ = _agent("f1")
+    key = wire.key_pose(TRIO.fleet, "f1")
+    proc._on_pose_published(key, b"\x00garbage")
+    proc._on_pose_published(key, wire.encode_pose(PoseMsg("f2", 0.0, 0.0, 0.0, 25.0)))
+    assert proc._t0 is None and not proc._started.is_set()
+    before = time.monotonic()
+    proc._on_pose_published(key, wire.encode_pose(PoseMsg("f1", 0.0, 0.0, 0.0, 25.0)))
+    after = time.monotonic()
+    assert proc._t0 is not None and proc._started.is_set()
+    assert before - 25.0 <= proc._t0 <= after - 25.0
+    true_s = proc._true_s()
+    assert 25.0 <= true_s <= 25.0 + time.monotonic() - before
+    # Its instants follow from T = 25 s on: the first is the next multiple of δ of its
+    # wall clock.
+    assert proc._mono0 == first_tick_mono(proc.loop.clock, TRIO.period_s, 25.0)

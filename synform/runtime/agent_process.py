@@ -1,13 +1,22 @@
 """The agent process: one robot, paced by its own skewed clock, around the pure core.
 
-Its true time ``T`` is its own monotonic clock, zero when the world first shows itself (the
-world publishes every robot's pose at its T = 0; a pose query that succeeds first also
-counts): its power-on as far as the run is concerned, so robots start within a
-millisecond of each other, as in the sim shell, and clock events' ``at_s`` count from it. Its
-oscillator ``mono(T)`` and wall clock ``local(T)`` come from ``agents.clock.SkewedClock``:
-it samples when its wall clock crosses a multiple of δ (``first_tick_mono``), then every δ
-of its *oscillator*, so drift changes its real period. It never reads another process's
-clock or Zenoh's timestamps; other robots' time reaches it only as ``seq`` and ``stime``.
+Its true time ``T`` is the run's: its first pose (the world publishes every robot's pose
+at its T = 0 and every period after; a pose reply that comes first also counts) says the
+world's true time ``t`` it was computed at, and the agent places T = 0 at its arrival
+minus ``t`` on its own monotonic clock (``run_start``), late by the pose's one-way trip
+(ms). A fresh run's first pose is the world's T = 0 round, so robots start within a
+millisecond of each other, as in the sim shell; a restarted process (``synform up --chaos``,
+or ``synform agent`` started again by hand) finds its robot's clock where it would be had
+it kept running, as the sim keeps it: its oscillator ``mono(T)`` and wall clock
+``local(T)`` (``agents.clock.SkewedClock``: the configured offset, drift and clock events,
+whose ``at_s`` count from the run's T = 0) are read at the run's true time, so its sampling
+phase is unchanged. A live clock fault lives in the process that applied it: a restarted
+process's clock is the configured one (docs/reliability.md, "Known limits"). It samples
+when its wall clock crosses a multiple of δ (``first_tick_mono``: from T = 0 on a fresh
+run, from its first pose after a restart), then every δ of its *oscillator*, so drift
+changes its real period. It reads no other process's clock and no Zenoh timestamp: the
+world's time reaches it once, as its first pose's ``t``; other robots' only as ``seq`` and
+``stime``.
 
 Each sampling instant: fresh pose (with the velocity the robot's actuators apply, which
 the loop controls from after a restart or a blind spell) -> the messages that arrived since
@@ -63,6 +72,23 @@ def close_session(bus: Bus, rid: str) -> None:
         log.warning("%s: stopped (session close abandoned after %.3f s)", rid, took_s)
 
 
+def run_start(
+    clock: SkewedClock, period_s: float, arrival_mono_s: float, pose_t_s: float
+) -> tuple[float, float]:
+    """Where the first pose puts an agent on the run's clock: (this host's monotonic reading
+    at the run's T = 0, the oscillator reading of its first sampling instant).
+
+    The pose was computed at the world's true time ``pose_t_s`` and arrived at
+    ``arrival_mono_s``, so T = 0 was at their difference (late by the pose's one-way trip,
+    ms; the same for every incarnation, so a restarted agent's clock continues its
+    robot's). A pose of the run's first period starts the agent with the run, at T = 0 (its
+    first instant where its wall clock first reaches a multiple of δ, as in the sim); a
+    later one (a restarted agent, or one started by hand mid-run) at ``pose_t_s``, its first
+    instant at the next multiple of δ of the wall clock that kept running meanwhile."""
+    start_s = 0.0 if pose_t_s < period_s else pose_t_s
+    return arrival_mono_s - pose_t_s, first_tick_mono(clock, period_s, start_s)
+
+
 def new_epoch() -> int:
     """A run identity that differs across restarts: this host's wall clock in µs."""
     return time.time_ns() // 1000
@@ -87,7 +113,8 @@ class AgentProcess:
             how = spec.mpc_compiled[1] if spec.mpc_compiled else "interpreted (as configured)"
             log.info("%s: MPC solver %s", rid, how)
         self.drops = DropLog(logging.getLogger(f"synform.agent.{rid}"))
-        self._t0: float | None = None  # monotonic time of this agent's T = 0
+        self._t0: float | None = None  # monotonic time of the run's T = 0, as placed here
+        self._mono0 = 0.0  # oscillator reading of this process's first sampling instant
         self.deadline_misses = 0
         self.skipped_ticks = 0
         self._reports = 0
@@ -193,30 +220,32 @@ class AgentProcess:
         pose = self._fetch_pose()
         return pose, 1e3 * (time.monotonic() - q0)
 
-    def _start(self, at_mono_s: float) -> None:
-        """T = 0: the first sign of the world (the first of its pose publications or a
-        pose reply; whichever comes first)."""
+    def _start(self, arrival_mono_s: float, pose: PoseMsg) -> None:
+        """The first sign of the world (the first of its pose publications or a pose reply;
+        whichever comes first) places this agent on the run's clock (:func:`run_start`)."""
         with self._start_lock:
             if self._t0 is None:
-                self._t0 = at_mono_s
+                self._t0, self._mono0 = run_start(
+                    self.loop.clock, self.period_s, arrival_mono_s, pose.t_s
+                )
                 self._started.set()
 
     def _on_pose_published(self, key: str, payload: bytes) -> None:
         if self._t0 is None:
             now = time.monotonic()
             try:
-                ok = wire.decode_pose(payload).robot == self.rid
+                pose = wire.decode_pose(payload)
             except wire.WireError:
-                ok = False
-            if ok:
-                self._start(now)
+                return
+            if pose.robot == self.rid:
+                self._start(now, pose)
 
     def _wait_first_pose(self, stop: threading.Event) -> bool:
         log.info("%s: waiting for the world", self.rid)
         while not stop.is_set():
-            q0 = time.monotonic()
-            if self._fetch_pose() is not None:
-                self._start(q0)
+            pose = self._fetch_pose()
+            if pose is not None:
+                self._start(time.monotonic(), pose)
             if self._started.wait(POSE_POLL_S):
                 return True
         return False
@@ -236,8 +265,9 @@ class AgentProcess:
             return
         self._pose_sub.undeclare()
         assert self._t0 is not None
-        mono0 = first_tick_mono(self.loop.clock, self.period_s, 0.0)
-        log.info("%s: running (epoch %d)", self.rid, self.core.epoch)
+        mono0 = self._mono0
+        log.info("%s: running (epoch %d) from T = %.3f s", self.rid, self.core.epoch,
+                 self._instant_s(mono0, 0))  # fmt: skip
         step = 0
         while not stop.is_set():
             if self.loop.clock_faults_pending:
