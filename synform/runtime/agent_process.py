@@ -79,9 +79,9 @@ def run_start(
     at the run's T = 0, the oscillator reading of its first sampling instant).
 
     The pose was computed at the world's true time ``pose_t_s`` and arrived at
-    ``arrival_mono_s``, so T = 0 was at their difference (late by the pose's one-way trip,
-    ms; the same for every incarnation, so a restarted agent's clock continues its
-    robot's). A pose of the run's first period starts the agent with the run, at T = 0 (its
+    ``arrival_mono_s``, so T = 0 was at their difference (late by the pose's one-way trip:
+    ms, and about as long for every incarnation, so a restarted agent's clock continues
+    its robot's). A pose of the run's first period starts the agent with the run, at T = 0 (its
     first instant where its wall clock first reaches a multiple of δ, as in the sim); a
     later one (a restarted agent, or one started by hand mid-run) at ``pose_t_s``, its first
     instant at the next multiple of δ of the wall clock that kept running meanwhile."""
