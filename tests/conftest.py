@@ -20,7 +20,7 @@ CONFIGS = REPO / "configs"
 # ``--dist loadscope``; lanes are taken in ``pytest_runtest_protocol`` below). Their fleets
 # mostly sleep, but each needs a core the moment its period starts; two beside one
 # CPU-bound worker keep the 2-core machine's load near 3.
-REALTIME_LANES = 2
+REALTIME_LANES = 3
 _REALTIME_MODULES: set[str] = set()
 # Each parallel worker picks the ports of its routers in a range of its own, below the
 # kernel's ephemeral range (32768-60999 by default): a port one worker found free and has
@@ -52,25 +52,45 @@ def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """A test that starts processes (through ``procs``) runs in real time: mark it, so
     ``pytest -m "not realtime"`` is the deterministic suite. Modules that open Zenoh
-    sessions or start processes without the fixture say ``pytestmark`` themselves."""
+    sessions or start processes without the fixture say ``pytestmark`` themselves.
+
+    Then the modules are put in the order the workers take them (``--no-loadscope-reorder``):
+    a module that takes every lane (``EXCLUSIVE``) first, while nothing else holds one; the
+    deterministic modules beside it, on the cores it leaves; then the real-time modules,
+    those that say how long they run (``LONG_RUN_S``) first and the longest first, so that
+    none of them starts late and ends the suite alone."""
     for item in items:
         if "procs" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.realtime)
         if item.get_closest_marker("realtime") is not None:
             _REALTIME_MODULES.add(item.module.__name__)
+    modules: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        modules.setdefault(item.module.__name__, []).append(item)
+
+    def rank(module: str) -> tuple[int, float]:
+        code = modules[module][0].module
+        if getattr(code, "EXCLUSIVE", False):
+            return 0, 0.0
+        if module not in _REALTIME_MODULES:
+            return 1, 0.0
+        return 2, -getattr(code, "LONG_RUN_S", 0)
+
+    order = sorted(modules, key=rank)  # stable: collection order within a rank
+    items[:] = [item for m in order for item in modules[m]]
 
 
 class _Lanes:
     """Under pytest-xdist, a module with real-time tests first takes a lane (a file lock
     shared by the session's workers) and keeps it to its last test's teardown, module-scoped
-    fleets included; a module that sets ``REALTIME_LANES`` (a fleet that fills the machine)
-    takes every lane. Taken before a test's timeout starts: waiting is not the test's time."""
+    fleets included; a module that says ``EXCLUSIVE`` (a fleet that fills the machine) takes
+    every lane. Taken before a test's timeout starts: waiting is not the test's time."""
 
     def __init__(self) -> None:
         self.held: list = []
 
-    def take(self, folder: Path, n: int) -> None:
-        if n >= REALTIME_LANES:  # all of them, in order: no two takers wait on each other
+    def take(self, folder: Path, exclusive: bool) -> None:
+        if exclusive:  # all of them, in order: no two takers wait on each other
             for lane in range(REALTIME_LANES):
                 f = (folder / f"lane-{lane}").open("a")
                 fcntl.flock(f, fcntl.LOCK_EX)
@@ -105,7 +125,7 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     if laned and not _LANES.held:
         # The workers' base folders share the session's parent folder (pytest's tmp plugin).
         folder = item.config._tmp_path_factory.getbasetemp().parent
-        _LANES.take(folder, getattr(item.module, "REALTIME_LANES", 1))
+        _LANES.take(folder, getattr(item.module, "EXCLUSIVE", False))
     yield
     if _LANES.held and (nextitem is None or nextitem.module.__name__ != module):
         _LANES.release()

@@ -3,8 +3,9 @@ configs/chaos/trio.toml, one fault of each kind, each asserted separately:
 
 * step a clock (f1 +5 s; f2 -5 s and +100 ppm): the loop keeps its period;
 * 6 s of garbage on every key: counted drops everywhere, the formation holds;
-* kill + restart a follower (f1, down 1 s), and the leader (down 1 s): new epochs,
-  recognised downstream (``epoch_change``), the formation recovers;
+* kill + restart a follower (f1, down 2.5 s), and the leader (down 2.5 s): new epochs,
+  recognised downstream (``epoch_change``), the robot after it brakes on stale data (the
+  outage outlasts the 1.5 s its last prediction reaches), the formation recovers;
 * restart the emulator (the router, down 1 s): every client reconnects, nothing crashes.
 
 Recovery (every follower's formation error back under the 0.2 m settle threshold for
@@ -21,9 +22,10 @@ the sum of
 * SETTLE_S for the transient once in reach (the scenario settles from start poses 2.2 m
   off in 3.2 s in `synform sim chaos_trio`; twice that, plus a second of slack);
 * the plan's ``hold_s``.
-With a 3 s outage that is 24 s; the plan spaces its kills 30 s apart so that recoveries
-normally do not overlap. Where load slows a restart so much that they do, the later fault's
-disruption is counted from the earlier one's injection (``_disrupted_from_s``).
+With a 3.5 s outage (2.5 s down, then the restart) that is 25 s; the plan spaces its kills
+30 s apart so that recoveries normally do not overlap. Where load slows a restart so much
+that they do, the later fault's disruption is counted from the earlier one's injection
+(``_disrupted_from_s``).
 Measured: see docs/reliability.md. A clock fault or the flood needs no re-synchronization:
 recovery within the fault's own length plus SETTLE_S plus ``hold_s`` (the flood costs CPU:
 pose queries time out and agents brake blind for a few instants).
@@ -44,6 +46,7 @@ from synform.scenario.chaos_plan import load_plan
 from synform.scenario.loading import load_scenario, resolve_scenario
 
 pytestmark = pytest.mark.realtime
+LONG_RUN_S = 120  # about how long this module runs: the longest start first (conftest)
 
 REPO = Path(__file__).resolve().parents[1]
 PLAN = REPO / "configs" / "chaos" / "trio.toml"

@@ -20,6 +20,8 @@ from runtime_procs import Lines, synform
 from synform import wire
 from synform.runtime.transport import Bus, free_endpoint
 
+LONG_RUN_S = 47  # about how long this module runs: the longest start first (conftest)
+
 WAIT_S = 60.0
 DURATION_S = 45.0
 SCENARIO = f"""

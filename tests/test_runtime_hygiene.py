@@ -18,6 +18,8 @@ from runtime_procs import Lines, synform
 
 from synform.runtime.transport import free_endpoint
 
+LONG_RUN_S = 35  # about how long this module runs: the longest start first (conftest)
+
 UP_S = 60.0  # start-up (imports, solver builds) on a busy 2-core machine
 
 

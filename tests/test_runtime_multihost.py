@@ -21,6 +21,8 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.security.acl import ROUTER, agent_process
 from synform.security.credentials import DICTIONARY_FILE, process_file, write_secrets
 
+LONG_RUN_S = 50  # about how long this module runs: the longest start first (conftest)
+
 PORT = 7447
 
 

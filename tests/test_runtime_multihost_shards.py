@@ -24,6 +24,7 @@ from synform.security.acl import ROUTER, agent_process
 from synform.security.credentials import write_secrets
 
 pytestmark = pytest.mark.realtime
+LONG_RUN_S = 35  # about how long this module runs: the longest start first (conftest)
 
 PORT = 7447
 SCENARIO, DURATION_S = "paper_4_1_line", 14.0  # settles at 8.5 s in the sim shell

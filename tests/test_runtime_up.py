@@ -43,6 +43,7 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import simulate
 
 pytestmark = pytest.mark.realtime
+LONG_RUN_S = 115  # about how long this module runs: the longest start first (conftest)
 
 SCENARIO = "paper_4_3_envelope"
 DURATION_S = 30.0  # settled by 13.6 s, then the 10 s steady-state window

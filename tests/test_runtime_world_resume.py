@@ -45,6 +45,7 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim_world.ground_truth import SEAL_S
 
 pytestmark = pytest.mark.realtime
+LONG_RUN_S = 38  # about how long this module runs: the longest start first (conftest)
 
 REPO = Path(__file__).resolve().parents[1]
 PLAN = REPO / "configs" / "chaos" / "world.toml"
