@@ -55,10 +55,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     sessions or start processes without the fixture say ``pytestmark`` themselves.
 
     Then the modules are put in the order the workers take them (``--no-loadscope-reorder``):
-    a module that takes every lane (``EXCLUSIVE``) first, while nothing else holds one; the
-    deterministic modules beside it, on the cores it leaves; then the real-time modules,
-    those that say how long they run (``LONG_RUN_S``) first and the longest first, so that
-    none of them starts late and ends the suite alone."""
+    first as many of the modules that say how long they run (``LONG_RUN_S``) as there are
+    lanes, the longest first, so that none of them starts late and ends the suite alone;
+    then the deterministic modules, on the worker left over; then the other real-time
+    modules, the long ones first; last a module that takes every lane (``EXCLUSIVE``): it
+    waits for the others' lanes, and at the end nothing else is left to wait."""
     for item in items:
         if "procs" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.realtime)
@@ -68,15 +69,14 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         modules.setdefault(item.module.__name__, []).append(item)
 
-    def rank(module: str) -> tuple[int, float]:
-        code = modules[module][0].module
-        if getattr(code, "EXCLUSIVE", False):
-            return 0, 0.0
-        if module not in _REALTIME_MODULES:
-            return 1, 0.0
-        return 2, -getattr(code, "LONG_RUN_S", 0)
-
-    order = sorted(modules, key=rank)  # stable: collection order within a rank
+    realtime = sorted(
+        (m for m in modules if m in _REALTIME_MODULES),
+        key=lambda m: -getattr(modules[m][0].module, "LONG_RUN_S", 0),
+    )  # stable: collection order among the others
+    exclusive = [m for m in realtime if getattr(modules[m][0].module, "EXCLUSIVE", False)]
+    shared = [m for m in realtime if m not in exclusive]
+    deterministic = [m for m in modules if m not in _REALTIME_MODULES]
+    order = shared[:REALTIME_LANES] + deterministic + shared[REALTIME_LANES:] + exclusive
     items[:] = [item for m in order for item in modules[m]]
 
 
@@ -84,29 +84,34 @@ class _Lanes:
     """Under pytest-xdist, a module with real-time tests first takes a lane (a file lock
     shared by the session's workers) and keeps it to its last test's teardown, module-scoped
     fleets included; a module that says ``EXCLUSIVE`` (a fleet that fills the machine) takes
-    every lane. Taken before a test's timeout starts: waiting is not the test's time."""
+    every lane. Takers wait in turn at a gate (another lock), so that a freed lane goes to
+    the worker that waits, not to the one that just freed it and would take it again at
+    once. Taken before a test's timeout starts: waiting is not the test's time."""
 
     def __init__(self) -> None:
         self.held: list = []
 
     def take(self, folder: Path, exclusive: bool) -> None:
-        if exclusive:  # all of them, in order: no two takers wait on each other
-            for lane in range(REALTIME_LANES):
-                f = (folder / f"lane-{lane}").open("a")
-                fcntl.flock(f, fcntl.LOCK_EX)
-                self.held.append(f)
-            return
-        while not self.held:
-            for lane in range(REALTIME_LANES):
-                f = (folder / f"lane-{lane}").open("a")
-                try:
-                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except BlockingIOError:
-                    f.close()
-                    continue
-                self.held.append(f)
-                return
-            time.sleep(0.1)  # every lane taken: wait for a module to end
+        with (folder / "lane-gate").open("a") as gate:
+            fcntl.flock(gate, fcntl.LOCK_EX)
+            if exclusive:  # all of them, in order
+                for lane in range(REALTIME_LANES):
+                    f = (folder / f"lane-{lane}").open("a")
+                    fcntl.flock(f, fcntl.LOCK_EX)
+                    self.held.append(f)
+            while not self.held:
+                for lane in range(REALTIME_LANES):
+                    f = (folder / f"lane-{lane}").open("a")
+                    try:
+                        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    except BlockingIOError:
+                        f.close()
+                        continue
+                    self.held.append(f)
+                    break
+                else:
+                    time.sleep(0.1)  # every lane taken: wait for a module to end
+            fcntl.flock(gate, fcntl.LOCK_UN)
 
     def release(self) -> None:
         for f in self.held:
