@@ -105,3 +105,22 @@ def test_a_robot_that_never_reported_is_named_not_a_crash() -> None:
     got = summarize_run(metrics, 2)
     assert got["agents_reporting"] == 1 and got["agents_silent"] == ["f1"]
     assert got["deadline_misses"] == 2 and got["deadline_miss_rate"] == 0.02
+    assert got["formation_held"] is False
+
+
+def test_a_fleet_whose_agents_were_silent_has_not_held_even_if_every_robot_settled() -> None:
+    """Robots that never moved sit in their start slots: the world counts them settled."""
+    robot = {"ticks": 0, "leader": "leader", "counters": {}, "steady_rms_m": 0.0}
+    robot |= {"final_error_m": 0.0}
+    metrics = {
+        "robots": {"leader": {**robot, "leader": None}, "f1": robot},
+        "runtime": {"leader": {}, "f1": {}, "world": {"cpu_pct": 3.0}},
+        "links": {}, "duration_s": 10.0, "period_s": 0.1, "all_settled": True,
+        "formation_settle_time_s": 0.0, "settle_threshold_m": 0.2, "teardown": {"roles": {}},
+    }  # fmt: skip
+    got = summarize_run(metrics, 2)
+    assert got["agents_reporting"] == 0 and got["formation_held"] is False
+    reporting = {"deadline_misses": 0, "skipped_ticks": 0, "loop_jitter_ms": {"p99": 1.0}}
+    reporting |= {"tick_ms": {"p99": 1.0}, "pose_rtt_ms": {"p99": None}}
+    metrics["runtime"] |= {"leader": reporting, "f1": reporting}
+    assert summarize_run(metrics, 2)["formation_held"] is True

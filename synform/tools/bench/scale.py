@@ -186,7 +186,9 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
         "world_cpu_pct": runtime["world"]["cpu_pct"],
         # Its checkpoints, once a second: lock held (wall) and CPU ms, bytes (docs/reliability.md).
         "world_checkpoints": runtime["world"].get("checkpoints"),
-        "formation_held": bool(metrics["all_settled"]),
+        # A formation whose agents did not all report is not shown to hold: robots that
+        # never moved sit in their start slots, settled.
+        "formation_held": bool(metrics["all_settled"]) and set(agents) == set(robots),
         "formation_settle_time_s": metrics["formation_settle_time_s"],
         "formation_error_steady_rms_m_max": max(steady) if steady else None,
         "formation_error_final_m_max": max(final) if final else None,
