@@ -18,7 +18,11 @@ turning would push its outer robots towards v_max, and a turning leader leaves a
 steady-state error growing with ρ_d (docs/architecture.md, "Rotating formations"); driving
 straight, any error left in ``up`` is the runtime's.
 Delays, clocks and controller are like ``configs/default.toml``: delay 0–1.0 s in whole
-periods, clock offsets within ±3 s and drifts within ±50 ppm (seeded). Followers use the
+periods, clock offsets within ±3 s and drifts within ±50 ppm (seeded); but the controller
+avoids nothing (``avoid_slots = 0``): in a grid this dense, with a second of delay, the
+start-up transient brings neighbours within reach, every avoiding robot perturbs the
+slots of the robots after it, and the formation never settles (docs/obstacles.md, "Known
+limits"). Without avoidance the slots keep the robots apart on their own. Followers use the
 offset envelope (docs/sync.md) by default: it aligns in a few seconds, where Alg. 3 waits
 ~δ·K² per syn point, so a short run measures holding rather than waiting.
 """
@@ -136,7 +140,8 @@ def tree_scenario(
         "duration_s": duration_s,
         "period_s": 0.1,
         "settle_threshold_m": 0.2,
-        "controller": {"horizon": 10, "extrapolation_steps": 5},
+        # No collision avoidance: see the module docstring.
+        "controller": {"horizon": 10, "extrapolation_steps": 5, "avoid_slots": 0},
         "network": {
             "dmin_s": 0.0,
             "dmax_s": 1.0,
