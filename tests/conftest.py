@@ -18,8 +18,8 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 # Real-time modules that may run at once (pytest-xdist, one module per worker at a time:
 # ``--dist loadscope``; lanes are taken in ``pytest_runtest_protocol`` below). Their fleets
-# mostly sleep, but each needs a core the moment its period starts; two beside one
-# CPU-bound worker keep the 2-core machine's load near 3.
+# mostly sleep (the whole suite's processes average about 1.2 of the 2 cores), but each
+# needs a core the moment its period starts: three beside one CPU-bound worker.
 REALTIME_LANES = 3
 _REALTIME_MODULES: set[str] = set()
 # Each parallel worker picks the ports of its routers in a range of its own, below the
