@@ -21,8 +21,8 @@ those effects cannot change by more than millimetres:
 * every follower settles within the run, and synchronizes, in both shells;
 * the steady-state RMS formation error per follower agrees within 0.02 m (it is set by
   the controller's optimum for the rotating formation, 0.10-0.15 m; timing shifts of a
-  few ms at 1.5 m/s move a robot by < 5 mm) in a run that met every instant (`on_time`),
-  and is under the settle threshold in any run;
+  few ms at 1.5 m/s move a robot by < 5 mm) in a run that met every instant and kept its
+  sampling phases (`on_time`), and is under the settle threshold in any run;
 * the leader's final true position agrees within 0.05 m (it follows its virtual leader
   open loop for the whole run, so only start-up and command latency can move it: ~5 mm);
 * the velocity-smoothness bound of the controller holds through the wire (|Δv|/δ ≤ a_max).
@@ -49,13 +49,21 @@ SCENARIO = "paper_4_3_envelope"
 DURATION_S = 30.0  # settled by 13.6 s, then the 10 s steady-state window
 
 
+PHASE_KEPT_MS = 10.0  # a sampling phase this far off moves a robot at 1.5 m/s by 15 mm
+
+
 def on_time(metrics: dict) -> bool:
-    """Whether every robot of a run met every sampling instant with its pose. The
-    millimetre tolerances need that: an instant missed or without its pose (a loaded
-    machine) moves a robot by up to v·δ before the next one corrects it, so a run that had
-    any is held to the settle threshold alone."""
+    """Whether every robot of a run met every sampling instant with its pose, and every
+    follower kept its sampling phase once settled. The millimetre tolerances need both: an
+    instant missed or without its pose (a loaded machine) moves a robot by up to v·δ before
+    the next one corrects it; and a follower whose phase slipped (its offset envelope moved
+    by transport latency beyond the links' own, under load: seen, p90 45 ms against the
+    usual 3-5 ms) is off its slot by v times the slip while it lasts. A run with either is
+    held to the settle threshold alone."""
     return all(
-        m["deadline_misses"] == 0 and not m["counters"].get("pose_timeouts")
+        m["deadline_misses"] == 0
+        and not m["counters"].get("pose_timeouts")
+        and (m.get("phase_error_ms_p90_after_10s") or 0.0) <= PHASE_KEPT_MS
         for m in metrics["robots"].values()
     )
 
