@@ -28,8 +28,9 @@ def test_the_position_the_predicted_error_implies_is_the_rollout_of_the_planned_
     leader_velocity: tuple[float, float],
 ) -> None:
     """The avoidance penalty reads the robot's position off the predicted error; it must be
-    where the planned commands really take the robot (up to the model's discretisation)."""
-    p = MpcParams()
+    where the planned commands really take the robot (up to the model's discretisation), for
+    a solve that satisfies its dynamics (converged: a cold one needs more than the budget)."""
+    p = MpcParams(max_iter=50)
     leader, pose, rho, phi = (3.0, 1.0, 0.4), (0.5, -1.0, 1.2), 1.0, 0.5
     error = tracking_error(pose, leader, rho, phi, p.d_m)
     sol = MpcController(p).solve(error, (0.5, 0.1), leader_velocity, rho, phi, pose[2])

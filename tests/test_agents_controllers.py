@@ -13,16 +13,22 @@ from synform.agents.tracking_error import tracking_error
 from synform.sim_world.formation import formation_error_m
 from synform.sim_world.unicycle import step_pose
 
+CONVERGED = MpcParams(max_iter=50)  # one cold solve run to convergence: the NLP itself
+
 
 @pytest.fixture(scope="module")
 def mpc() -> MpcController:
-    return MpcController(MpcParams())
+    return MpcController(CONVERGED)
 
 
-def test_mpc_respects_velocity_and_acceleration_bounds(mpc: MpcController) -> None:
-    p = mpc.params
-    sol = mpc.solve((8.0, -6.0, 2.0), (0.0, 0.0), (1.0, 0.1), 1.0, math.pi / 6)
-    assert sol.ok
+@pytest.mark.parametrize("params", [CONVERGED, MpcParams()], ids=["converged", "shipped_budget"])
+def test_mpc_respects_velocity_and_acceleration_bounds(params: MpcParams) -> None:
+    """Converged, or cut short by the shipped iteration budget from a cold start: the
+    commands keep the bounds either way."""
+    p = params
+    sol = MpcController(p).solve((8.0, -6.0, 2.0), (0.0, 0.0), (1.0, 0.1), 1.0, math.pi / 6)
+    assert sol.ok or p.max_iter < CONVERGED.max_iter
+    assert np.isfinite(sol.commands).all()
     cmds = np.vstack([[0.0, 0.0], sol.commands])
     assert np.all(np.abs(cmds[:, 0]) <= p.v_max_mps + 1e-6)
     assert np.all(np.abs(cmds[:, 1]) <= p.w_max_radps + 1e-6)

@@ -61,7 +61,7 @@ class MpcParams:
     a_v_max_mps2: float = 5.0
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
-    max_iter: int = 6  # SQP iterations per solve: a bound on its time (real-time iteration)
+    max_iter: int = 3  # SQP iterations per solve: a bound on its time (real-time iteration)
     reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
     q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
     avoid_slots: int = 4  # sensed objects the controller keeps its distance from

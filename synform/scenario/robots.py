@@ -77,7 +77,7 @@ class ControllerCfg(_Strict):
     a_v_max_mps2: Positive = 5.0
     a_w_max_radps2: Positive = 5.0
     solver: Literal["sqp", "ipopt"] = "sqp"
-    max_iter: Annotated[int, Field(ge=1, le=1000)] = 6
+    max_iter: Annotated[int, Field(ge=1, le=1000)] = 3
     # docs/control.md: what the error is measured against, and the slot reference's terms.
     reference: Literal["paper", "slot"] = "paper"
     slot_blend_mps: Positive = 0.1  # below this forward speed the slot takes the leader's heading
