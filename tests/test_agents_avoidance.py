@@ -86,10 +86,10 @@ def test_what_the_robot_is_sent_keeps_the_bounds_whatever_iterate_the_solver_ret
     n_w = 5 * (p.horizon + 1) + 2 * p.horizon
     wild = np.random.default_rng(3).normal(0.0, 10.0, n_w)
 
-    def solver(**kw):
-        return {"x": ca.DM(wild), "lam_x": kw["lam_x0"], "lam_g": kw["lam_g0"]}
+    def solver(inputs):  # an NlpSolve: (x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0)
+        return wild.copy(), inputs[6], inputs[7]
 
-    mpc = MpcController(p, compiled=(solver, "stand-in"))
+    mpc = MpcController(p, compiled=(lambda: solver, "stand-in"))
     sol = mpc.solve((1.0, 0.5, 0.2), (1.9, -1.5), (1.0, 0.1), 1.0, 0.5)
     cmds = np.vstack([[1.9, -1.5], sol.commands])
     assert np.abs(cmds[:, 0]).max() <= p.v_max_mps and np.abs(cmds[:, 1]).max() <= p.w_max_radps

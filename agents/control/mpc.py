@@ -19,14 +19,14 @@ The NLP is solved by CasADi's ``sqpmethod`` with the ``qrqp`` QP solver, warm-st
 from the previous solution shifted by one period, at most ``max_iter`` iterations (a bound on
 the solve's time; the commands sent are held to the bounds whatever iterate comes back), with
 a Gauss-Newton Hessian for the avoidance penalty (or IPOPT, for comparison). The shell may
-hand the controller a compiled twin of :func:`nlp_solver` (``synform.assembly.solver_cache``);
-the core itself never compiles.
+hand the controller a compiled twin of :func:`nlp_solver` (``synform.assembly.solver_cache``),
+as a factory of :data:`NlpSolve` calls; the core itself never compiles or loads a library.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -67,6 +67,21 @@ class MpcParams:
     avoid_slots: int = 4  # sensed objects the controller keeps its distance from
     safety_margin_m: float = 0.3  # wanted surface-to-surface distance
     avoid_weight: float = 200.0  # penalty weight of the soft safety distance
+
+
+# One NLP solve: CasADi's nlpsol inputs in their order (x0, p, lbx, ubx, lbg, ubg, lam_x0,
+# lam_g0) to (x, lam_x, lam_g), as flat float arrays the caller may keep.
+NlpSolve = Callable[[Sequence[np.ndarray]], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def casadi_nlp(fn: ca.Function) -> Callable[[], NlpSolve]:
+    """A factory of :data:`NlpSolve` calls through CasADi's own ``Function`` call."""
+
+    def solve(inputs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        res = fn.call(dict(zip(fn.name_in(), inputs, strict=True)))
+        return tuple(res[k].full().ravel() for k in ("x", "lam_x", "lam_g"))  # type: ignore[return-value]
+
+    return lambda: solve
 
 
 @dataclass(frozen=True, slots=True)
@@ -218,45 +233,53 @@ class MpcController:
     """One controller per robot, reused every period.
 
     ``timer`` (e.g. ``time.perf_counter``) is injected by the shell that wants solve times;
-    the controller itself never reads a clock. ``compiled`` is a ``(solver, description)``
-    pair that stands in for :func:`nlp_solver` (same problem, compiled by the shell).
+    the controller itself never reads a clock. ``compiled`` is a ``(factory, description)``
+    pair whose factory makes the :data:`NlpSolve` that stands in for :func:`nlp_solver` (same
+    problem, compiled by the shell); each controller makes its own (its own workspace).
     """
 
     def __init__(
         self,
         params: MpcParams,
         timer: Callable[[], float] | None = None,
-        compiled: tuple[ca.Function, str] | None = None,
+        compiled: tuple[Callable[[], NlpSolve], str] | None = None,
     ) -> None:
         self.params = p = params
         self._timer = timer
         n = p.horizon
+        # Only the interpreted solver keeps statistics (success, return status).
+        self._stats: Callable[[], dict] | None = None
         if compiled is None:
-            self._solver, self.backend = nlp_solver(p), f"{p.solver} interpreted"
+            fn = nlp_solver(p)
+            self._nlp, self.backend, self._stats = (
+                casadi_nlp(fn)(),
+                f"{p.solver} interpreted",
+                fn.stats,
+            )
         else:
-            self._solver, self.backend = compiled
-        self._stats = compiled is None  # a compiled solver keeps no statistics
+            make, self.backend = compiled
+            self._nlp = make()
 
         inf = np.inf
         x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))
         x_hi = -x_lo
         x_lo[0, 3:], x_hi[0, 3:] = -inf, inf  # the current velocity is given, not bounded
         u_hi = np.tile([p.a_v_max_mps2, p.a_w_max_radps2], (n, 1))
-        self._lbw = ca.DM(np.concatenate([x_lo.ravel(), -u_hi.ravel()]))
-        self._ubw = ca.DM(np.concatenate([x_hi.ravel(), u_hi.ravel()]))
-        self._g0 = ca.DM.zeros(NX * (n + 1))
+        self._lbw = np.concatenate([x_lo.ravel(), -u_hi.ravel()])
+        self._ubw = np.concatenate([x_hi.ravel(), u_hi.ravel()])
+        self._g0 = np.zeros(NX * (n + 1))
         self._nx_all = NX * (n + 1)
         self._w0 = np.zeros(self._nx_all + NU * n)
         self._w_init = np.empty_like(self._w0)  # the shifted warm start, reused every solve
-        self._lam_w = ca.DM.zeros(self._w0.size)
-        self._lam_g = ca.DM.zeros(self._nx_all)
+        self._lam_w = np.zeros(self._w0.size)
+        self._lam_g = np.zeros(self._nx_all)
         self._no_objects = object_params((0.0, 0.0, 0.0), (), 0.0, 0.0, p.avoid_slots)
 
     def reset(self) -> None:
         """Forget the warm start (after a jump in the problem, e.g. a new leader epoch)."""
         self._w0[:] = 0.0
-        self._lam_w = ca.DM.zeros(self._w0.size)
-        self._lam_g = ca.DM.zeros(self._nx_all)
+        self._lam_w = np.zeros(self._w0.size)
+        self._lam_g = np.zeros(self._nx_all)
 
     def solve(
         self,
@@ -308,26 +331,15 @@ class MpcController:
         states = w0[:nx].reshape(n + 1, NX)
         states[1:, 3:] = states[0, 3:] + np.cumsum(w0[nx:].reshape(n, NU), axis=0) * p.period_s
         t0 = self._timer() if self._timer is not None else None
-        res = self._solver(
-            x0=w0,
-            p=par,
-            lbx=self._lbw,
-            ubx=self._ubw,
-            lbg=self._g0,
-            ubg=self._g0,
-            lam_x0=self._lam_w,
-            lam_g0=self._lam_g,
+        w, lam_w, lam_g = self._nlp(
+            (w0, par, self._lbw, self._ubw, self._g0, self._g0, self._lam_w, self._lam_g)
         )
         solve_ms = None if t0 is None else 1e3 * (self._timer() - t0)  # type: ignore[misc]
         # A compiled solver keeps no statistics: it succeeded if its iterate is finite.
-        stats = (
-            self._solver.stats() if self._stats else {"success": True, "return_status": "compiled"}
-        )
-        w = res["x"].full().ravel()
+        stats = self._stats() if self._stats else {"success": True, "return_status": "compiled"}
         finite = bool(np.isfinite(w).all())
         if finite:
-            self._w0 = w
-            self._lam_w, self._lam_g = res["lam_x"], res["lam_g"]
+            self._w0, self._lam_w, self._lam_g = w, lam_w, lam_g
         else:
             self.reset()
         xs = w[: self._nx_all].reshape(n + 1, NX)
