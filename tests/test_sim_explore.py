@@ -58,7 +58,7 @@ def test_a_violation_is_reported_with_its_seed_and_replay_command(monkeypatch, t
     res = CliRunner().invoke(
         cli,
         ["explore", "chaos_trio", "--set", "settle_threshold_m=0.3", "--runs", "3", "--seed", "7",
-         "--json", str(out)],
+         "--jobs", "1", "--json", str(out)],
     )  # fmt: skip
     assert res.exit_code == 1, res.output
     assert "seed 8: command_bounds violated by f1 at 4.20 s" in res.output

@@ -3,6 +3,7 @@ invariants (docs/reliability.md, "Explore")."""
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 import time
@@ -38,7 +39,10 @@ from synform.sim.explore import (
 @click.option("--runs", type=click.IntRange(min=1), default=20, help="Runs to make.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, help="Run i uses seed SEED + i.")
 @click.option(
-    "--jobs", type=click.IntRange(min=1), default=1, help="Runs simulated in parallel processes."
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Runs simulated in parallel processes (default: one per usable CPU, at most RUNS).",
 )
 @set_option
 @file_option(
@@ -51,7 +55,7 @@ def explore(
     scenario: str,
     runs: int,
     seed: int,
-    jobs: int,
+    jobs: int | None,
     overrides: tuple[str, ...],
     json_path: Path | None,
 ) -> None:
@@ -61,6 +65,7 @@ def explore(
     # What the replay command names: the scenario and its overrides.
     scenario = " ".join([scenario, *(f"--set {shlex.quote(o)}" for o in overrides)])
     seeds = range(seed, seed + runs)
+    jobs = min(runs, jobs or _usable_cpus())
     t0 = time.perf_counter()
     reports: list[RunReport] = []
     with Progress(
@@ -100,6 +105,13 @@ def _print_violations(scenario: str, rep: RunReport) -> None:
             highlight=False,
             markup=False,
         )
+
+
+def _usable_cpus() -> int:
+    """CPUs this process may run on (its affinity, where the platform has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def _runs(scn: Scenario, seeds: range, jobs: int) -> Iterator[RunReport]:
