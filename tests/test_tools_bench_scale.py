@@ -109,7 +109,8 @@ def test_a_robot_that_never_reported_is_named_not_a_crash() -> None:
 
 
 def test_a_fleet_whose_agents_were_silent_has_not_held_even_if_every_robot_settled() -> None:
-    """Robots that never moved sit in their start slots: the world counts them settled."""
+    """Robots that never moved sit in their start slots: the world counts them settled. So
+    held needs every agent reporting and the links carrying their states."""
     robot = {"ticks": 0, "leader": "leader", "counters": {}, "steady_rms_m": 0.0}
     robot |= {"final_error_m": 0.0}
     metrics = {
@@ -123,4 +124,8 @@ def test_a_fleet_whose_agents_were_silent_has_not_held_even_if_every_robot_settl
     reporting = {"deadline_misses": 0, "skipped_ticks": 0, "loop_jitter_ms": {"p99": 1.0}}
     reporting |= {"tick_ms": {"p99": 1.0}, "pose_rtt_ms": {"p99": None}}
     metrics["runtime"] |= {"leader": reporting, "f1": reporting}
+    assert summarize_run(metrics, 2)["formation_held"] is False  # its link carried nothing
+    metrics["links"] = {"leader->f1": {"delivered": 100}}  # one state per period: all of them
     assert summarize_run(metrics, 2)["formation_held"] is True
+    metrics["links"] = {"leader->f1": {"delivered": 89}}  # a fleet still starting, say
+    assert summarize_run(metrics, 2)["formation_held"] is False

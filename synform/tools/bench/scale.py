@@ -33,6 +33,9 @@ from synform.tools import formation_gen
 UP_READY = "all processes up ("
 SAMPLE_AFTER_START_S = 2.0  # let every loop reach its pace before the first /proc reading
 SAMPLE_BEFORE_END_S = 1.0
+LINKS_CARRIED_MIN = (
+    0.9  # formation_held: states delivered of those due (delays end the run in flight)
+)
 _TICK_HZ = os.sysconf("SC_CLK_TCK")
 
 
@@ -163,6 +166,8 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
     duration_s = metrics["duration_s"]
     pose_timeouts = sum(robots[r]["counters"].get("pose_timeouts", 0) for r in robots)
     pose_queries = sum(robots[r]["counters"].get("pose_queries", 0) for r in robots)
+    due = len(followers) * duration_s / metrics["period_s"]  # one state per link and period
+    carried = delivered / due if due else None
     return {
         "agents_reporting": len(agents),
         "agents_silent": sorted(set(robots) - set(agents)),
@@ -182,13 +187,18 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
         "tick_ms_p99": max(tick_p99) if tick_p99 else None,
         "pose_rtt_ms_p99": max(rtt_p99) if rtt_p99 else None,
         "emulator_msgs_per_s": delivered / duration_s,
+        # Of the states due over the run, one per formation link and period, those delivered.
+        "link_delivery_rate": carried,
         "emulator_delivery_error_ms": em.get("delivery_error_ms"),
         "world_cpu_pct": runtime["world"]["cpu_pct"],
         # Its checkpoints, once a second: lock held (wall) and CPU ms, bytes (docs/reliability.md).
         "world_checkpoints": runtime["world"].get("checkpoints"),
-        # A formation whose agents did not all report is not shown to hold: robots that
-        # never moved sit in their start slots, settled.
-        "formation_held": bool(metrics["all_settled"]) and set(agents) == set(robots),
+        # A formation whose agents did not all report, or whose links did not carry their
+        # states, is not shown to hold: robots that never moved sit in their start slots,
+        # settled, and a fleet still starting up looks the same.
+        "formation_held": bool(metrics["all_settled"])
+        and set(agents) == set(robots)
+        and (carried is None or carried >= LINKS_CARRIED_MIN),
         "formation_settle_time_s": metrics["formation_settle_time_s"],
         "formation_error_steady_rms_m_max": max(steady) if steady else None,
         "formation_error_final_m_max": max(final) if final else None,
