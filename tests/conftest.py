@@ -60,13 +60,12 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     then the deterministic modules, on the worker left over; then the other real-time
     modules, the long ones first; last a module that takes every lane (``EXCLUSIVE``): it
     waits for the others' lanes, and at the end nothing else is left to wait."""
+    modules: dict[str, list[pytest.Item]] = {}
     for item in items:
         if "procs" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.realtime)
         if item.get_closest_marker("realtime") is not None:
             _REALTIME_MODULES.add(item.module.__name__)
-    modules: dict[str, list[pytest.Item]] = {}
-    for item in items:
         modules.setdefault(item.module.__name__, []).append(item)
 
     realtime = sorted(

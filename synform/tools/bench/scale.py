@@ -168,9 +168,10 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
     pose_queries = sum(robots[r]["counters"].get("pose_queries", 0) for r in robots)
     due = len(followers) * duration_s / metrics["period_s"]  # one state per link and period
     carried = delivered / due if due else None
+    silent = sorted(set(robots) - set(agents))
     return {
         "agents_reporting": len(agents),
-        "agents_silent": sorted(set(robots) - set(agents)),
+        "agents_silent": silent,
         "ticks": ticks,
         "expected_ticks": int(n_agents * duration_s / metrics["period_s"]),
         "deadline_misses": misses,
@@ -197,7 +198,7 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
         # states, is not shown to hold: robots that never moved sit in their start slots,
         # settled, and a fleet still starting up looks the same.
         "formation_held": bool(metrics["all_settled"])
-        and set(agents) == set(robots)
+        and not silent
         and (carried is None or carried >= LINKS_CARRIED_MIN),
         "formation_settle_time_s": metrics["formation_settle_time_s"],
         "formation_error_steady_rms_m_max": max(steady) if steady else None,
