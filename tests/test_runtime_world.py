@@ -146,9 +146,14 @@ def test_an_agent_runs_on_its_own_clock_and_moves_its_robot(procs, tmp_path: Pat
     steps = [r.step for r in reports if r.action == "control"]
     assert steps[:3] == [0, 1, 2]
     # It samples when its own wall clock (offset 1000.25 s) crosses a multiple of 0.1 s,
-    # and stamps that clock: stime = 1000.3, 1000.4, ... (to within its wake-up jitter).
-    locals_s = [r.t_local_s for r in reports if r.action == "control"][:5]
-    assert locals_s == pytest.approx([1000.3 + 0.1 * k for k in range(5)], abs=0.005)
+    # and stamps that clock when it wakes: stime = 1000.3, 1000.4, ... plus its wake-up
+    # lateness, which it reports (``jitter_ms``, true time; the 500 ppm drift between the
+    # two is 0.5 ms per second of lateness). Less the lateness, exact: no bound on a random
+    # wake-up (7.2 ms was seen under the suite's load).
+    control = [r for r in reports if r.action == "control"][:5]
+    due_s = [r.t_local_s - 1e-3 * r.jitter_ms for r in control]
+    assert due_s == pytest.approx([1000.3 + 0.1 * r.step for r in control], abs=1e-3)
+    assert all(r.jitter_ms > -1e-6 for r in control)  # never early (up to rounding)
     m = json.loads((tmp_path / "m.json").read_text())
     assert m["processes"]["leader"] == agent.pid
     assert m["robots"]["leader"]["ticks"] >= 15 and m["robots"]["leader"]["max_abs_v"] > 0.5
