@@ -1,7 +1,8 @@
 """`synform up` leaves no process behind: on SIGINT, on SIGTERM, when one agent dies (it
 is reported by name and the rest stop cleanly), when up itself is SIGKILLed, and when
 nothing can start. A process lost before the world finished fails the run; one that needs
-SIGKILL after the world finished is a warning (the run's data is complete)."""
+SIGKILL after the world finished is a warning (the run's data is complete). An agent
+stopped while the world still runs sends its safe stop as its last command."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import re
 import signal
 import socket
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -18,7 +20,7 @@ from runtime_procs import Lines, synform
 
 from synform.runtime.transport import free_endpoint
 
-LONG_RUN_S = 35  # about how long this module runs: the longest start first (conftest)
+LONG_RUN_S = 38  # about how long this module runs: the longest start first (conftest)
 
 UP_S = 60.0  # start-up (imports, solver builds) on a busy 2-core machine
 
@@ -101,4 +103,26 @@ def test_a_bad_scenario_starts_nothing(procs) -> None:
     _, err = up.communicate(timeout=30)
     assert up.returncode == 2
     assert err.count("\n") == 1 and "robots.f1.rho_m" in err
+    assert procs.leftovers() == []
+
+
+def test_an_agent_stopped_during_the_run_sends_its_safe_stop_last(procs, tmp_path: Path) -> None:
+    up = procs.start(
+        synform("up", "default", "--duration", "60", "--listen", free_endpoint(), "--quiet",
+                "--out", str(tmp_path / "run"))
+    )  # fmt: skip
+    err = Lines(up.stderr)
+    err.wait_for("all processes up", UP_S)
+    deadline = time.monotonic() + UP_S
+    for rid in ("leader", "f1", "f2", "f3", "f4"):  # every agent past its first pose
+        log = tmp_path / "run" / "logs" / f"{rid}.log"
+        while "running (epoch" not in log.read_text():
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+    up.send_signal(signal.SIGTERM)
+    assert up.wait(timeout=60) == 143
+    assert "warning" not in err.finish()
+    for rid in ("leader", "f1", "f2", "f3", "f4"):
+        text = (tmp_path / "run" / "logs" / f"{rid}.log").read_text()
+        assert "last command (safe stop)" in text and "session closed in" in text, text
     assert procs.leftovers() == []

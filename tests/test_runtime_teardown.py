@@ -1,15 +1,13 @@
 """`synform up` ends cleanly, run after run: every process of a 20-robot fleet stops on
-SIGTERM and exits 0, none needs SIGKILL, and the metrics carry each one's stop time. An
-agent stopped while the world still runs sends its safe stop as its last command."""
+SIGTERM and exits 0, none needs SIGKILL, and the metrics carry each one's stop time. (An
+agent stopped while the world still runs: `test_runtime_hygiene.py`.)"""
 
 from __future__ import annotations
 
 import json
-import signal
-import time
 from pathlib import Path
 
-from runtime_procs import Lines, synform
+from runtime_procs import synform
 
 from synform.runtime.transport import free_endpoint
 from synform.tools.formation_gen import to_toml, tree_scenario
@@ -41,25 +39,3 @@ def test_a_20_robot_fleet_stops_cleanly_run_after_run(procs, tmp_path: Path) -> 
         assert unclean == {}, (run, unclean)
         assert teardown["roles"]["agent"]["n"] == ROBOTS
         assert procs.leftovers() == [], run
-
-
-def test_an_agent_stopped_during_the_run_sends_its_safe_stop_last(procs, tmp_path: Path) -> None:
-    up = procs.start(
-        synform("up", "default", "--duration", "60", "--listen", free_endpoint(), "--quiet",
-                "--out", str(tmp_path / "run"))
-    )  # fmt: skip
-    err = Lines(up.stderr)
-    err.wait_for("all processes up", UP_S)
-    deadline = time.monotonic() + UP_S
-    for rid in ("leader", "f1", "f2", "f3", "f4"):  # every agent past its first pose
-        log = tmp_path / "run" / "logs" / f"{rid}.log"
-        while "running (epoch" not in log.read_text():
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.05)
-    up.send_signal(signal.SIGTERM)
-    assert up.wait(timeout=60) == 143
-    assert "warning" not in err.finish()
-    for rid in ("leader", "f1", "f2", "f3", "f4"):
-        text = (tmp_path / "run" / "logs" / f"{rid}.log").read_text()
-        assert "last command (safe stop)" in text and "session closed in" in text, text
-    assert procs.leftovers() == []
