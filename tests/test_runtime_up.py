@@ -30,7 +30,9 @@ those effects cannot change by more than millimetres:
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -115,7 +117,10 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(
         assert (out / "ticks" / f"{rid}.csv").exists() and (out / "logs" / f"{rid}.log").exists()
 
 
-CURVE_ON_TIME_M = 0.05  # measured up to 0.033 m (test_the_slot_reference_holds_every_slot…)
+# Not modelled by the timing term below (command latency, the world's pose timing): the
+# measured steady errors were 0.3-2 mm *below* sim + timing term (two runs, one beside two
+# other fleets), so a margin of 5 mm is generous.
+CURVE_MARGIN_M = 0.005
 CURVE = [
     *(f"robots.{f}.delay_mode=envelope" for f in ("f1", "f2", "f3", "f4")),
     "robots.leader.reference.v_mps=1.0",
@@ -130,19 +135,37 @@ def test_the_slot_reference_holds_every_slot_on_a_curve_through_up(procs, tmp_pa
     sets = [arg for s in CURVE for arg in ("--set", s)]
     up = procs.start(
         synform("up", "default", "--duration", str(duration_s), *sets, "--listen",
-                free_endpoint(), "--json", str(tmp_path / "m.json"), "--quiet")
+                free_endpoint(), "--json", str(tmp_path / "m.json"), "--out",
+                str(tmp_path / "run"), "--quiet")
     )  # fmt: skip
     _, stderr = up.communicate(timeout=180)
     assert up.returncode == 0, stderr
     got = json.loads((tmp_path / "m.json").read_text())
     scn = load_scenario(resolve_scenario("default"), [*CURVE, f"duration_s={duration_s}"])
     ref = simulate(scn).metrics
-    # On time, within CURVE_ON_TIME_M: not the millimetres the timing effects above account
-    # for. f3 (behind f1) kept 0.023 and 0.033 m through up in runs beside two other fleets,
-    # with its phase kept (p90 5 ms), where the sim has 0.8 mm: a cause not established.
-    bound = CURVE_ON_TIME_M if on_time(got) else scn.settle_threshold_m
+    # A follower sampling φ away from its leader's instant tracks the slot where it was (or
+    # will be) φ away: off by its speed times φ. So, by the triangle inequality for RMS,
+    # its steady RMS through up is at most the sim's (whose phase error is ~0) plus the
+    # RMS of v·φ over the same window, measured in this run's ticks: a bound that holds
+    # whatever phase errors the run's load made, not one drawn from them. On time only:
+    # a missed instant or pose moves a robot by up to v·δ (then the settle threshold).
+    steady_from_s = duration_s - scn.steady_window_s
     for rid, m in got["robots"].items():
         if m["leader"] is None:
             continue
         assert ref["robots"][rid]["steady_rms_m"] <= 0.02, rid
-        assert m["steady_rms_m"] <= bound, rid
+        if on_time(got):
+            timing_m = _phase_error_rms_m(tmp_path / "run", rid, steady_from_s)
+            bound = ref["robots"][rid]["steady_rms_m"] + timing_m + CURVE_MARGIN_M
+        else:
+            bound = scn.settle_threshold_m
+        assert m["steady_rms_m"] <= bound, (rid, bound)
+
+
+def _phase_error_rms_m(run: Path, rid: str, from_s: float) -> float:
+    """RMS of speed × phase error over ``rid``'s ticks from true time ``from_s`` on."""
+    with (run / "ticks" / f"{rid}.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if float(r["t_true_s"]) >= from_s]
+    terms = [float(r["v_cmd"]) * float(r["phase_error_s"]) for r in rows if r["phase_error_s"]]
+    assert terms, rid
+    return math.sqrt(sum(t * t for t in terms) / len(terms))
