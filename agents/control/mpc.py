@@ -77,8 +77,10 @@ NlpSolve = Callable[[Sequence[np.ndarray]], tuple[np.ndarray, np.ndarray, np.nda
 def casadi_nlp(fn: ca.Function) -> Callable[[], NlpSolve]:
     """A factory of :data:`NlpSolve` calls through CasADi's own ``Function`` call."""
 
+    names = fn.name_in()
+
     def solve(inputs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        res = fn.call(dict(zip(fn.name_in(), inputs, strict=True)))
+        res = fn.call(dict(zip(names, inputs, strict=True)))
         return tuple(res[k].full().ravel() for k in ("x", "lam_x", "lam_g"))  # type: ignore[return-value]
 
     return lambda: solve
@@ -251,11 +253,8 @@ class MpcController:
         self._stats: Callable[[], dict] | None = None
         if compiled is None:
             fn = nlp_solver(p)
-            self._nlp, self.backend, self._stats = (
-                casadi_nlp(fn)(),
-                f"{p.solver} interpreted",
-                fn.stats,
-            )
+            self._nlp, self._stats = casadi_nlp(fn)(), fn.stats
+            self.backend = f"{p.solver} interpreted"
         else:
             make, self.backend = compiled
             self._nlp = make()

@@ -91,7 +91,7 @@ class _Workspace:
     """One caller's buffers: the arguments, results and work arrays of the C function, which
     reads and writes them through pointers set once."""
 
-    __slots__ = ("_arg", "_call", "_ins", "_iw", "_kept", "_outs", "_res", "_w")
+    __slots__ = ("_arg", "_call", "_ins", "_iw", "_kept", "_outs", "_res", "_w", "_work")
 
     def __init__(
         self,
@@ -110,12 +110,13 @@ class _Workspace:
         self._arg = (ptr * n_arg)(*(a.ctypes.data for a in self._ins))
         self._res = (ptr * n_res)(*(o.ctypes.data for o in self._outs))
         self._iw, self._w = np.zeros(n_iw, dtype=np.int64), np.zeros(n_w)
+        self._work = (self._iw.ctypes.data, self._w.ctypes.data)  # the arrays stay alive
 
     def __call__(self, inputs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         for buf, a in zip(self._ins, inputs, strict=True):
             buf[:] = a
         x, lam_x, lam_g = self._kept
-        if self._call(self._arg, self._res, self._iw.ctypes.data, self._w.ctypes.data, 0) != 0:
+        if self._call(self._arg, self._res, *self._work, 0) != 0:
             x[:] = np.nan  # a failed evaluation: the controller starts over
         return x.copy(), lam_x.copy(), lam_g.copy()
 

@@ -33,9 +33,8 @@ from synform.tools import formation_gen
 UP_READY = "all processes up ("
 SAMPLE_AFTER_START_S = 2.0  # let every loop reach its pace before the first /proc reading
 SAMPLE_BEFORE_END_S = 1.0
-LINKS_CARRIED_MIN = (
-    0.9  # formation_held: states delivered of those due (delays end the run in flight)
-)
+# formation_held: the states delivered, of those due (delays leave the last ones in flight)
+LINKS_CARRIED_MIN = 0.9
 _TICK_HZ = os.sysconf("SC_CLK_TCK")
 
 
@@ -166,14 +165,15 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
     duration_s = metrics["duration_s"]
     pose_timeouts = sum(robots[r]["counters"].get("pose_timeouts", 0) for r in robots)
     pose_queries = sum(robots[r]["counters"].get("pose_queries", 0) for r in robots)
-    due = len(followers) * duration_s / metrics["period_s"]  # one state per link and period
+    periods = duration_s / metrics["period_s"]
+    due = len(followers) * periods  # one state per link and period
     carried = delivered / due if due else None
     silent = sorted(set(robots) - set(agents))
     return {
         "agents_reporting": len(agents),
         "agents_silent": silent,
         "ticks": ticks,
-        "expected_ticks": int(n_agents * duration_s / metrics["period_s"]),
+        "expected_ticks": int(n_agents * periods),
         "deadline_misses": misses,
         "deadline_miss_rate": misses / ticks if ticks else None,
         "skipped_ticks": sum(runtime[r]["skipped_ticks"] for r in agents),
