@@ -5,15 +5,19 @@ Tolerances, and why. The monitor stamps telemetry with the true time it arrived 
 world's true time of the tick is when its command arrived): they differ by the report's
 trip, milliseconds, so 0.2 s (two periods) only guards against a wrong clock. Values are
 matched on each robot's own clock, which travels in the payload: exactly. The world's
-poses are published near, not on, its sample grid: interpolating the grid moves a robot
-by a few mm. Link delays are set to 0.3 s (0.4 s on leader->f1 during a fault window);
-the monitor sees both sides of the emulator within a few ms (tens under load: the delay
-series is compared by its median and most of its samples).
+poses are published between its sample grid's points, so they are compared with the pose
+the world held then, rebuilt exactly from the ticks (each command's true time, the pose
+there and the command held until the next): to 1e-5 m, as Rerun keeps positions in float32
+(half an ulp below 32 m is 1.9e-6 m), and the errors to 1e-6 m (time in whole ns). Link
+delays are set to 0.3 s (0.4 s on leader->f1 during a fault window); the monitor sees
+both sides of the emulator within a few ms (tens under load: the delay series is
+compared by its median and most of its samples).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +28,9 @@ from runtime_procs import Procs, synform
 
 from synform.observe.run_folder import read_world
 from synform.runtime.transport import free_endpoint
+from synform.scenario.loading import scenario_from_dict
+from synform.sim_world.formation import formation_error_m
+from synform.sim_world.unicycle import step_pose
 
 pytestmark = pytest.mark.realtime
 
@@ -114,27 +121,52 @@ def test_series_match_the_ticks_on_each_robots_own_clock(run) -> None:
         assert got == [[float(r[k]) for k in ("e_x", "e_y", "e_theta")] for r in rows]
 
 
+class _TrueTrack:
+    """One robot's true pose at any time of the run, from its tick rows: the world moves
+    it with each command, from the command's true time, until the next (no watchdog)."""
+
+    def __init__(self, rows: list[dict]) -> None:
+        rows = sorted(rows, key=lambda r: float(r["t_true_s"]))
+        self.t = np.array([float(r["t_true_s"]) for r in rows])
+        self.held = [
+            tuple(float(r[k]) for k in ("x", "y", "theta", "v_cmd", "w_cmd")) for r in rows
+        ]
+
+    def pose(self, t_s: float) -> tuple[float, float, float]:
+        k = int(np.searchsorted(self.t, t_s, side="right")) - 1
+        assert k >= 0, f"a pose at {t_s} before the robot's first command"
+        x, y, th, v, w = self.held[k]
+        return step_pose(x, y, th, v, w, t_s - self.t[k])
+
+
 def test_map_and_formation_error_follow_the_worlds_ground_truth(run) -> None:
     out, rrd = run
     cols = read_rrd(rrd)
-    world = read_world(out)
-    t_grid = np.asarray(world["t_s"])
+    events = (out / "events.jsonl").read_text()
+    assert "watchdog_stop" not in events, "the tracks below hold only commanded motion"
+    t_end = read_world(out)["t_s"][-1]
+    scn = scenario_from_dict(json.loads((out / "scenario.json").read_text()))
+    track = {rid: _TrueTrack(_ticks(out / "ticks" / f"{rid}.csv")) for rid in ROBOTS}
+    first = max(tr.t[0] for tr in track.values())
     for rid in ROBOTS:
         ent = cols[f"/map/robots/{rid}"]
         t = np.asarray(ent["true_time"])
-        inside = t <= t_grid[-1]
+        inside = (t >= first) & (t <= t_end)
         assert inside.sum() >= 55  # a pose sample every period
         xy = np.array([o[0] for o in ent["Arrows2D:origins"]])[inside]
-        for k, c in enumerate("xy"):
-            want = np.interp(t[inside], t_grid, world[f"{rid}_{c}"])
-            assert np.allclose(xy[:, k], want, atol=0.02), (rid, c)
-    for _, f in LINKS:
+        want = np.array([track[rid].pose(ti)[:2] for ti in t[inside]])
+        assert np.allclose(xy, want, rtol=0, atol=1e-5), rid
+    for s, f in LINKS:
         fe = cols[f"/series/formation_error_m/{f}"]
         t = np.asarray(fe["true_time"])
-        inside = t <= t_grid[-1]
-        got = np.array([s[0] for s in fe["Scalars:scalars"]])[inside]
-        want = np.interp(t[inside], t_grid, world[f"{f}_formation_error_m"])
-        assert np.allclose(got, want, atol=0.03), f
+        inside = (t >= first) & (t <= t_end)
+        got = np.array([v[0] for v in fe["Scalars:scalars"]])[inside]
+        slot = scn.robots[f]
+        want = [
+            formation_error_m(track[f].pose(ti)[:2], track[s].pose(ti), slot.rho_m, slot.phi_rad)
+            for ti in t[inside]
+        ]
+        assert np.allclose(got, want, rtol=0, atol=1e-6), f
 
 
 def test_link_delays_are_the_configured_ones(run) -> None:
