@@ -35,6 +35,7 @@ class TickRecord:
     syn_point: bool
     phase_error_s: float | None  # true time now - true time the used prediction was for
     solve_ms: float | None
+    jitter_ms: float | None = None  # wake-up lateness of a process agent (true time)
 
 
 TICK_FIELDS = tuple(f.name for f in fields(TickRecord))
@@ -74,6 +75,7 @@ def tick_record(
         syn_point=bool(tel is not None and tel.syn_point),
         phase_error_s=phase_error_s,
         solve_ms=tel.solve_ms if tel is not None else None,
+        jitter_ms=tel.jitter_ms if tel is not None else None,
     )
 
 

@@ -1,7 +1,7 @@
 """`synform up --chaos`: one run of configs/chaos_trio.toml (leader -> f1 -> f2, 116 s) with
 configs/chaos/trio.toml, one fault of each kind, each asserted separately:
 
-* step a clock (f1 +5 s; f2 -5 s and +100 ppm): the loop keeps its period;
+* step a clock (f1 +5 s; f2 -5 s and +100 ppm): the loop keeps its oscillator's period;
 * 6 s of garbage on every key: counted drops everywhere, the formation holds;
 * kill + restart a follower (f1, down 2.5 s), and the leader (down 2.5 s): new epochs,
   recognised downstream (``epoch_change``), the robot after it brakes on stale data (the
@@ -156,23 +156,33 @@ def test_a_restarted_emulator_is_rejoined_by_every_client(chaos_run) -> None:
     assert links and all(c.get("delivered", 0) > 0 for c in links.values()), links
 
 
+def _due_local_s(tick: dict) -> float:
+    """The instant's own-clock stamp less its wake-up lateness: when it was due. Lateness is
+    reported in true time; on the robot's clock it is longer by the drift (≤ 135 ppm here:
+    under 1 ms for a lateness under 7 s)."""
+    return float(tick["t_local_s"]) - 1e-3 * float(tick["jitter_ms"])
+
+
 def test_a_clock_step_keeps_the_loop_on_its_oscillator(chaos_run) -> None:
     _, _, m, run, _ = chaos_run
+    period_s = TRIO.period_s
     for rid, step_s in (("f1", 5.0), ("f2", -5.0)):
         f = _fault(m, "clock", rid)
         assert f["recovery_s"] is not None and f["recovery_s"] <= calm_bound_s(f), f
-        ticks = _ticks(run, rid)
+        ticks = [t for t in _ticks(run, rid) if t["jitter_ms"]]  # its report arrived
         at = next(i for i, t in enumerate(ticks) if float(t["t_true_s"]) >= f["t_s"])
-        before, after = ticks[at - 5 : at], ticks[at + 2 : at + 40]
-        jump = float(after[0]["t_local_s"]) - float(before[-1]["t_local_s"])
-        assert jump == pytest.approx(
-            step_s + 0.1 * (int(after[0]["step"]) - int(before[-1]["step"])), abs=0.05
-        )
-        # Still one instant per period of true time (a loop on the stepped wall clock
-        # would have lost or bunched 50 instants).
-        span_s = float(after[-1]["t_true_s"]) - float(after[0]["t_true_s"])
-        steps = int(after[-1]["step"]) - int(after[0]["step"])
-        assert steps * 0.1 == pytest.approx(span_s, abs=0.3)
+        before, after = ticks[at - 20 : at - 1], ticks[at + 2 : at + 40]
+        # The loop is paced by the oscillator (instant k at mono0 + k·δ) and the wall clock
+        # is the oscillator plus an offset, so every due stamp is that offset plus k·δ: a
+        # drift change moves none, a step moves all after it by the step, exactly (to 1 ms:
+        # float rounding and the lateness's drift). A loop on the stepped wall clock would
+        # have skipped or bunched 50 instants, shifting k·δ by the step instead.
+        offsets = [
+            [_due_local_s(t) - period_s * int(t["step"]) for t in part] for part in (before, after)
+        ]
+        assert offsets[0] == pytest.approx([offsets[0][0]] * len(before), abs=1e-3)
+        assert offsets[1] == pytest.approx([offsets[0][0] + step_s] * len(after), abs=1e-3)
+        assert all(float(t["jitter_ms"]) > -1e-6 for t in before + after)  # never early
 
 
 def test_a_garbage_flood_is_counted_and_the_formation_holds(chaos_run) -> None:
