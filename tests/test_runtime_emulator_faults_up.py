@@ -6,7 +6,8 @@ The test waits for conditions, not for times: for the run's true time (the world
 replies) to pass the window, for the emulator to count a loss drop, each with a deadline
 far above what it takes (WAIT_S); the run lasts long enough for two `synform fault` calls
 under load (each starts an interpreter and a Zenoh session: seconds on a loaded machine,
-where the two calls and the waits between them have taken over 17 s)."""
+where the two calls and the waits between them have taken 17 s: 30 s of run leaves 10 s
+above that on top of the 2.5 s the first call waits for)."""
 
 from __future__ import annotations
 
@@ -20,10 +21,10 @@ from runtime_procs import Lines, synform
 from synform import wire
 from synform.runtime.transport import Bus, free_endpoint
 
-LONG_RUN_S = 47  # about how long this module runs: the longest start first (conftest)
+LONG_RUN_S = 33  # about how long this module runs: the longest start first (conftest)
 
 WAIT_S = 60.0
-DURATION_S = 45.0
+DURATION_S = 30.0
 SCENARIO = f"""
 name = "faults_up"
 duration_s = {DURATION_S}
