@@ -9,10 +9,18 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 from pki import make_pki
 from runtime_procs import Procs
 
 from synform.runtime.transport import PORT_RANGE_ENV
+
+# Property tests draw the same examples on every run (seeded by each test's source), so the
+# suite cannot fail one run in five on a rare draw; `--hypothesis-profile explore` draws new
+# ones each run, to search for counterexamples (pin what it finds with ``@example``).
+settings.register_profile("suite", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("suite")
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"

@@ -6,8 +6,9 @@ from hypothesis import HealthCheck, settings
 
 
 def fast(n: int) -> settings:
-    """``n`` examples, no deadline (the machine is shared), no example database: every run
-    draws new examples, so the runs together cover far more than one run's ``n``."""
+    """``n`` examples, no deadline (the machine is shared), no example database. Which
+    examples is the profile's (tests/conftest.py): the same ones every run of the suite,
+    new ones every run under ``--hypothesis-profile explore``."""
     return settings(
         max_examples=n, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None
     )

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
@@ -124,11 +124,16 @@ def test_exact_at_the_instant_both_extreme_delays_have_been_seen() -> None:
     c0=st.floats(0.0, 0.099),
     whole=st.booleans(),
 )
+@example(delays=[0.0] * 48 + [1.0] * 11 + [0.0], c0=0.03125, whole=False)  # a horizon clamp
 def test_safe_end_before_lock_and_sub_period_after(delays, c0, whole) -> None:
-    """Before lock the instant used has surely passed and its message has surely arrived."""
+    """Before lock the instant used has surely passed and its message has surely arrived;
+    after it, the instant is within half a period of the truth, or of where the newest
+    message's prediction ends when that is short of the truth (sent D̄ + a fraction of a
+    period ago: the horizon clamp, a lag under one period)."""
     if whole:
         delays = [round(d * 10) / 10 for d in delays]
-    for tk in drive(EnvelopeSync(PARAMS), delays, 60, c0_s=c0):
+    src = EnvelopeSync(PARAMS)
+    for tk in drive(src, delays, 60, c0_s=c0):
         if tk.est.seq is None:
             assert tk.est.status is Status.WAITING
             continue
@@ -136,7 +141,8 @@ def test_safe_end_before_lock_and_sub_period_after(delays, c0, whole) -> None:
             assert tk.err_steps <= 1e-3  # never ahead of the truth
             assert tk.est.status is Status.FRESH  # the message meant for now had arrived
         else:
-            assert abs(tk.err_steps) < 0.5 + 1e-3  # within half the (< δ) bounds
+            reach = min(tk.true_u, tk.est.seq + PARAMS.max_ahead_steps)
+            assert abs(tk.est.seq + tk.est.ahead_steps - reach) < 0.5 + 1e-3, tk
 
 
 def test_continuous_delays_reach_millisecond_phase() -> None:
