@@ -20,6 +20,7 @@ class RobotSpec:
     delay_mode: str = "none"
     radius_m: float = 0.2  # the robot's footprint, a disc
     sensing_range_m: float = 4.0  # its range sensor sees objects whose surface is nearer
+    senses: bool = True  # its controller avoids what it senses: the world reads its sensor
     limits: tuple[float, float] | None = None  # saturating motors: (|v| max, |ω| max); None: ideal
 
     def actuate(self, command: tuple[float, float]) -> tuple[float, float]:

@@ -3,7 +3,8 @@
 A robot sees an object when the object's surface is within ``sensing_range_m`` of its own
 (surface to surface), at the true instant it asks. Robots are reported with their current
 velocity (what a tracking range sensor estimates), obstacles at rest; nearest first, at
-most :data:`MAX_SENSED`.
+most :data:`MAX_SENSED`. A robot whose controller avoids nothing gets no reading: it would
+go unused, and reading it costs the world O(N) per robot and instant.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ MAX_SENSED = 16  # objects one reading reports at most (the nearest)
 def sense(spec: RunSpec, world: World, rid: str, t_s: float) -> tuple[Sensed, ...]:
     """What robot ``rid`` senses at true time ``t_s``."""
     me = spec.robots[rid]
+    if not me.senses:
+        return ()
     x, y, _ = world.pose_at(rid, t_s)
     seen: list[tuple[float, Sensed]] = []
     for other, r in spec.robots.items():

@@ -107,3 +107,23 @@ def test_the_range_sensor_sees_what_is_within_range_nearest_first() -> None:
     assert [(s.x_m, s.radius_m) for s in seen] == [(-1.5, 0.5), (2.3, 0.2)]
     assert seen[1].vx_mps == pytest.approx(0.0, abs=1e-12) and seen[1].vy_mps == 1.0
     assert (seen[0].vx_mps, seen[0].vy_mps) == (0.0, 0.0)  # obstacles are at rest
+
+
+@pytest.mark.parametrize(
+    ("controller", "avoid_slots", "senses"),
+    [("mpc", 4, True), ("mpc", 0, False), ("io_linearization", 4, False)],
+)
+def test_only_a_robot_whose_controller_avoids_gets_a_sensor_reading(
+    controller: str, avoid_slots: int, senses: bool
+) -> None:
+    from synform import assembly
+    from synform.sim_world.sensing import sense
+    from synform.sim_world.world import World
+
+    raw = _pair(obstacles=[{"x_m": 3.0, "y_m": 0.0, "radius_m": 0.5}])
+    raw["controller"] = {"avoid_slots": avoid_slots}
+    raw["robots"]["f1"]["controller"] = controller  # the root runs the MPC always
+    spec = assembly.run_spec(scenario_from_dict(raw))
+    assert spec.robots["f1"].senses is senses
+    world = World({rid: r.pose for rid, r in spec.robots.items()})
+    assert bool(sense(spec, world, "f1", 0.0)) is senses  # the obstacle is in range
