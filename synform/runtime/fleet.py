@@ -121,7 +121,9 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
     logs_dir = (out_dir / "logs") if out_dir is not None else tmp / "logs"
     metrics_path = run.json_path or tmp / "metrics.json"
     sup = Supervisor(logs_dir)
-    fleet = ["--fleet", scn.fleet]
+    # A child keeps trying to join as long as this run waits for it: starting hundreds of
+    # processes at once takes longer than a lone process's default.
+    fleet = ["--fleet", scn.fleet, "--connect-timeout", f"{run.start_timeout_s:g}"]
     set_args = [a for s in run.overrides for a in ("--set", s)]
     code = EXIT_RUNTIME
     try:
