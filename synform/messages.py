@@ -98,7 +98,7 @@ class Telemetry:
     idx: int | None
     syn_point: bool
     solve_ms: float | None
-    jitter_ms: float  # wake-up time minus the intended sampling instant (true time)
+    jitter_ms: float  # wake-up time minus the intended sampling instant (host monotonic clock)
     pose_rtt_ms: float | None  # pose query round trip
     tick_ms: float  # wake-up to all messages published
     deadline_misses: int  # cumulative: ticks that overran their period
