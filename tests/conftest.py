@@ -27,9 +27,10 @@ CONFIGS = REPO / "configs"
 # Real-time modules that may run at once (pytest-xdist, one module per worker at a time:
 # ``--dist loadscope``; lanes are taken in ``pytest_runtest_protocol`` below). Their fleets
 # mostly sleep (the whole suite's processes average about 1.2 of the 2 cores), but each
-# needs a core the moment its period starts: one per worker, once the deterministic
-# modules are done (docs/reliability.md, "Tests that cannot flake").
-REALTIME_LANES = 4
+# needs a core the moment its period starts: three beside one CPU-bound worker (four
+# were faster, and the emulator's delivery test then lost 5 of 1000 messages once:
+# docs/reliability.md, "Tests that cannot flake").
+REALTIME_LANES = 3
 _REALTIME_MODULES: set[str] = set()
 # Each parallel worker picks the ports of its routers in a range of its own, below the
 # kernel's ephemeral range (32768-60999 by default): a port one worker found free and has
@@ -64,9 +65,9 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     sessions or start processes without the fixture say ``pytestmark`` themselves.
 
     Then the modules are put in the order the workers take them (``--no-loadscope-reorder``):
-    first, on all workers but one, the modules that say how long they run (``LONG_RUN_S``),
-    the longest first, so that none of them starts late and ends the suite alone; then the
-    deterministic modules, on the worker left over; then the other real-time
+    first as many of the modules that say how long they run (``LONG_RUN_S``) as there are
+    lanes, the longest first, so that none of them starts late and ends the suite alone;
+    then the deterministic modules, on the worker left over; then the other real-time
     modules, the long ones first; last a module that takes every lane (``EXCLUSIVE``): it
     waits for the others' lanes, and at the end nothing else is left to wait."""
     modules: dict[str, list[pytest.Item]] = {}
@@ -84,8 +85,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     exclusive = [m for m in realtime if getattr(modules[m][0].module, "EXCLUSIVE", False)]
     shared = [m for m in realtime if m not in exclusive]
     deterministic = [m for m in modules if m not in _REALTIME_MODULES]
-    first = REALTIME_LANES - 1  # the last lane's worker starts on the deterministic modules
-    order = shared[:first] + deterministic + shared[first:] + exclusive
+    order = shared[:REALTIME_LANES] + deterministic + shared[REALTIME_LANES:] + exclusive
     items[:] = [item for m in order for item in modules[m]]
 
 
