@@ -35,7 +35,7 @@ class TickRecord:
     syn_point: bool
     phase_error_s: float | None  # true time now - true time the used prediction was for
     solve_ms: float | None
-    jitter_ms: float | None = None  # wake-up lateness of a process agent (true time)
+    jitter_ms: float | None = None  # a process agent's wake-up lateness (host monotonic clock)
 
 
 TICK_FIELDS = tuple(f.name for f in fields(TickRecord))

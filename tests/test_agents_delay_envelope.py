@@ -132,8 +132,7 @@ def test_safe_end_before_lock_and_sub_period_after(delays, c0, whole) -> None:
     period ago: the horizon clamp, a lag under one period)."""
     if whole:
         delays = [round(d * 10) / 10 for d in delays]
-    src = EnvelopeSync(PARAMS)
-    for tk in drive(src, delays, 60, c0_s=c0):
+    for tk in drive(EnvelopeSync(PARAMS), delays, 60, c0_s=c0):
         if tk.est.seq is None:
             assert tk.est.status is Status.WAITING
             continue

@@ -158,8 +158,8 @@ def test_a_restarted_emulator_is_rejoined_by_every_client(chaos_run) -> None:
 
 def _due_local_s(tick: dict) -> float:
     """The instant's own-clock stamp less its wake-up lateness: when it was due. Lateness is
-    reported in true time; on the robot's clock it is longer by the drift (≤ 135 ppm here:
-    under 1 ms for a lateness under 7 s)."""
+    reported on the host's monotonic clock; on the robot's clock it is longer by the drift
+    (≤ 135 ppm here: under 1 ms for a lateness under 7 s)."""
     return float(tick["t_local_s"]) - 1e-3 * float(tick["jitter_ms"])
 
 

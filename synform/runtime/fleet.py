@@ -123,7 +123,7 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
     sup = Supervisor(logs_dir)
     # A child keeps trying to join as long as this run waits for it: starting hundreds of
     # processes at once takes longer than a lone process's default.
-    fleet = ["--fleet", scn.fleet, "--connect-timeout", f"{run.start_timeout_s:g}"]
+    joining = ["--fleet", scn.fleet, "--connect-timeout", f"{run.start_timeout_s:g}"]
     set_args = [a for s in run.overrides for a in ("--set", s)]
     code = EXIT_RUNTIME
     try:
@@ -140,7 +140,8 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         if run.monitor and record_path is None and out_dir is not None:
             record_path = out_dir / "run.rrd"
         watched = run.monitor or record_path is not None
-        world_args = ["world", "--connect", endpoint, *fleet, *logins, "--json", str(metrics_path)]
+        world_args = ["world", "--connect", endpoint, *joining, *logins]
+        world_args += ["--json", str(metrics_path)]
         # A restarted world resumes from its checkpoint; this run's first one starts anew.
         checkpoint = (out_dir or tmp) / CHECKPOINT
         if checkpoint.exists():
@@ -149,12 +150,12 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         world_args += ["--out", str(out_dir)] if out_dir else ["--checkpoint", str(checkpoint)]
         sup.spawn("world", world_args + (["--await", "monitor"] if watched else []))
         for rid in scn.order():
-            agent_args = ["agent", "--robot", rid, "--connect", robot_ep[rid], *fleet, *logins]
+            agent_args = ["agent", "--robot", rid, "--connect", robot_ep[rid], *joining, *logins]
             sup.spawn(rid, agent_args)
         viewer_url = None
         if watched:
             monitor_args, viewer_url = _monitor_args(run.monitor, record_path)
-            monitor_cmd = ["monitor", "--connect", endpoint, *fleet, *logins, *monitor_args]
+            monitor_cmd = ["monitor", "--connect", endpoint, *joining, *logins, *monitor_args]
             sup.spawn("monitor", monitor_cmd)
         code = _supervise(
             sup, scn, endpoint, stop, run.start_timeout_s, run.quiet, overlay, console, err_console,
