@@ -1,18 +1,19 @@
-"""Faults in a live `synform up` run: a `synform fault set` during the run and the
-scenario's fault window both reach the run folder's events.jsonl, and metrics.json carries
+"""Faults in a live `synform up` run: a fault set and cleared during the run and the
+scenario's fault window all reach the run folder's events.jsonl, and metrics.json carries
 the emulator's per-link stats under "links", as the sim shell's does.
 
-The test waits for conditions, not for times: for the run's true time (the world's pose
-replies) to pass the window, for the emulator to count a loss drop, each with a deadline
-far above what it takes (WAIT_S); the run lasts long enough for two `synform fault` calls
-under load (each starts an interpreter and a Zenoh session: seconds on a loaded machine,
-where the two calls and the waits between them have taken 17 s: 30 s of run leaves 10 s
-above that on top of the 2.5 s the first call waits for)."""
+The commands go over the test's own session, as the request `synform fault` sends
+(``emulator/faults``, whose command line tool has its own tests beside one emulator:
+test_runtime_emulator_faults.py); so each takes a round trip, not an interpreter's start,
+and the run need only outlast the waits. The test waits for conditions, not for times: for
+the run's true time (the world's pose replies) to pass the window, for the emulator to
+count a loss drop, each with a deadline far above what it takes (WAIT_S)."""
 
 from __future__ import annotations
 
+import csv
 import json
-import subprocess
+import shlex
 import time
 from pathlib import Path
 
@@ -21,10 +22,11 @@ from runtime_procs import Lines, synform
 from synform import wire
 from synform.runtime.transport import Bus, free_endpoint
 
-LONG_RUN_S = 33  # about how long this module runs: the longest start first (conftest)
+LONG_RUN_S = 15  # about how long this module runs: the longest start first (conftest)
 
 WAIT_S = 60.0
-DURATION_S = 30.0
+TRIP_SLACK_S = 0.1  # how far trips may differ: a period, well above any seen
+DURATION_S = 10.0  # the window ends at 2 s; the set, the drop and the clear take ms
 SCENARIO = f"""
 name = "faults_up"
 duration_s = {DURATION_S}
@@ -66,13 +68,32 @@ def _loss_drops(bus: Bus) -> int:
     return max((s.get("dropped_loss", 0) for s in stats), default=0)
 
 
-def _fault(ep: str, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        synform("fault", "--connect", ep, "--timeout", str(WAIT_S), *args),
-        capture_output=True,
-        text=True,
-        timeout=2 * WAIT_S,
+def _partitioned_bounds(out: Path, sender: str, window: tuple[float, float]) -> tuple[int, int]:
+    """How many of ``sender``'s messages a partition over ``window`` (the emulator's time)
+    drops, at least and at most, from the run's own record of when it sent them rather
+    than from a rate: a stalled sender sends fewer. A message leaves with the command of
+    its instant, which the world recorded at its true time ``t_true_s``; the emulator
+    receives it at about that time on its own clock (zero at the world's first pose), off
+    by differences of loopback trips (ms; the suite's load has made them tens of ms). So
+    each instant within TRIP_SLACK_S of the window counts, and each one nearer its edges
+    may or may not."""
+    with (out / "ticks" / f"{sender}.csv").open() as f:
+        sent_s = [float(row["t_true_s"]) for row in csv.DictReader(f)]
+    start, end = window
+    inside = sum(start + TRIP_SLACK_S <= t < end - TRIP_SLACK_S for t in sent_s)
+    near = sum(start - TRIP_SLACK_S <= t < end + TRIP_SLACK_S for t in sent_s)
+    return inside, near
+
+
+def _fault(bus: Bus, *words: str) -> dict:
+    """One fault command, as `synform fault` sends it; the emulator's reply."""
+    replies = bus.get(
+        wire.key_emulator_faults("demo"),
+        WAIT_S,
+        payload=wire.encode_fault_command(shlex.join(words)),
     )
+    assert len(replies) == 1, replies  # one emulator
+    return wire.decode_fault_reply(replies[0][1])
 
 
 def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -> None:
@@ -84,11 +105,11 @@ def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -
     err.wait_for("all processes up", timeout_s=90)
     with Bus.client([ep], timeout_s=WAIT_S) as bus:
         _wait_until(lambda: _true_s(bus) >= 2.5, "true time past the window")
-        res = _fault(ep, "set", "leader->f1", "loss=1")
-        assert res.returncode == 0, res.stderr
+        reply = _fault(bus, "set", "leader->f1", "loss=1")
+        assert reply["ok"], reply
         _wait_until(lambda: _loss_drops(bus) > 0, "loss drop")
-        res = _fault(ep, "clear")
-        assert res.returncode == 0, res.stderr
+        reply = _fault(bus, "clear")
+        assert reply["ok"], reply
     up.stdout.read()
     assert up.wait(timeout=120) == 0, err.finish()
     assert procs.leftovers() == []
@@ -107,7 +128,9 @@ def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -
 
     metrics = json.loads((out / "metrics.json").read_text())
     link = metrics["links"]["leader->f1"]
-    assert 7 <= link["dropped_partition"] <= 12  # one second of a 10 Hz sender
+    lo, hi = _partitioned_bounds(out, "leader", (1.0, 2.0))
+    assert lo <= link["dropped_partition"] <= hi, (lo, hi)
+    assert lo > 0  # the window held messages (8 for a 10 Hz sender that kept its period)
     assert link["dropped_loss"] > 0
     assert link["sent"] == link["delivered"] - link["duplicated"] + link["dropped"]
     assert link["delay_s"]["max"] <= 0.3 + 1e-9

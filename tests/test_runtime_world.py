@@ -14,7 +14,7 @@ from runtime_procs import synform
 
 from synform import wire
 from synform.messages import CommandMsg, PoseMsg, Sensed
-from synform.runtime.transport import Bus, free_endpoint
+from synform.runtime.transport import Bus, HeldQuery, free_endpoint
 
 SOLO = """
 name = "solo"
@@ -91,21 +91,37 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
     assert m["collisions"] == 0 and clearance == pytest.approx(3.0 - 0.5 - 0.2 - x_end)
 
 
-def test_agent_without_world_holds_still_and_stops_cleanly(procs, tmp_path: Path) -> None:
+def test_agent_before_the_run_holds_still_waits_on_one_query_and_starts_on_its_answer(
+    procs, tmp_path: Path
+) -> None:
+    """Before T = 0 an agent's pose query waits, held by the world, instead of asking over
+    and over: the test plays a world that has not started (it keeps the queries), then
+    answers the held one with the T = 0 pose, which starts the agent."""
     path = tmp_path / "solo.toml"
     path.write_text(SOLO)
     ep = free_endpoint()
     procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
-    agent = procs.start(synform("agent", "--robot", "leader", "--connect", ep))
     with Bus.client([ep], timeout_s=20.0) as bus:
         seen: list[str] = []
-        alive = threading.Event()
-        bus.subscribe("synform/demo/world/cmd/*", lambda k, p: seen.append(k))
+        held: list[HeldQuery] = []
+        alive, commanded = threading.Event(), threading.Event()
+        bus.holding_queryable(wire.key_pose("demo", "*"), lambda k, p, q: held.append(q))
+        bus.subscribe("synform/demo/world/cmd/*", lambda k, p: (seen.append(k), commanded.set()))
         bus.subscribe("synform/demo/tx/*", lambda k, p: seen.append(k))
         bus.watch_alive(wire.key_alive("demo", "agent/leader"), lambda k, a: a and alive.set())
+        assert bus.get(wire.key_scenario("demo"), timeout_s=20.0)  # the router has all these
+        agent = procs.start(synform("agent", "--robot", "leader", "--connect", ep))
         assert alive.wait(30.0)
-        time.sleep(0.5)  # five of its periods
+        deadline = time.monotonic() + 30.0
+        while not held:
+            assert time.monotonic() < deadline, "the agent never asked for its pose"
+            time.sleep(0.01)
+        time.sleep(0.5)  # five of its periods: an agent that polled would have asked again
+        assert len(held) == 1  # its query waits a second before it asks again
         assert seen == []  # no pose yet: it commands nothing and sends nothing
+        pose = PoseMsg("leader", 0.0, 0.0, 0.0, 0.0, velocity=(0.0, 0.0))
+        held[-1].answer([(wire.key_pose("demo", "leader"), wire.encode_pose(pose))])
+        assert commanded.wait(30.0)
     agent.send_signal(signal.SIGINT)
     _, err = agent.communicate(timeout=10)
     assert agent.returncode == 0, err

@@ -51,7 +51,10 @@ from synform.runtime.transport import Bus
 from synform.scenario.schema import Scenario
 
 log = logging.getLogger("synform.agent")
-POSE_POLL_S = 0.02  # how often a waiting agent asks for its first pose
+# Before the run: how long a pose query the world holds waits (a stop waits for it), and
+# the pause after one that found no world.
+START_QUERY_S = 1.0
+NO_WORLD_RETRY_S = 0.1
 # Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
@@ -179,7 +182,10 @@ class AgentProcess:
 
     def _fetch_pose(self) -> PoseMsg | None:
         """The world's reply: this robot's pose and what its range sensor sees."""
-        for key, payload in self._pose.get():
+        return self._pose_of(self._pose.get())
+
+    def _pose_of(self, replies: list[tuple[str, bytes]]) -> PoseMsg | None:
+        for key, payload in replies:
             try:
                 p = wire.decode_pose(payload)
             except wire.WireError as exc:
@@ -241,14 +247,20 @@ class AgentProcess:
                 self._start(now, pose)
 
     def _wait_first_pose(self, stop: threading.Event) -> bool:
+        """Until the world starts this agent: a pose query, which the world holds until
+        T = 0 and a running world answers at once (a restarted agent), asked again when it
+        times out; or the world's first pose publication, whichever comes first. A query
+        answered at once with nothing found no world: the next one waits a moment."""
         log.info("%s: waiting for the world", self.rid)
-        while not stop.is_set():
-            pose = self._fetch_pose()
+        key = wire.key_pose(self.scn.fleet, self.rid)
+        while not self._started.is_set() and not stop.is_set():
+            asked = time.monotonic()
+            pose = self._pose_of(self.bus.get(key, START_QUERY_S))
             if pose is not None:
                 self._start(time.monotonic(), pose)
-            if self._started.wait(POSE_POLL_S):
-                return True
-        return False
+            elif time.monotonic() - asked < START_QUERY_S / 2:
+                self._started.wait(NO_WORLD_RETRY_S)
+        return self._started.is_set()
 
     # -- the loop ---------------------------------------------------------------------------
 

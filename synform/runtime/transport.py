@@ -35,6 +35,8 @@ CLIENT_OPEN_TIMEOUT_MS = 2000
 Callback = Callable[[str, bytes], None]
 Refused = Callable[[str], str | None]  # endpoint -> why its router refused us, or None
 QueryHandler = Callable[[str, str], list[tuple[str, bytes]]]  # (key, parameters) -> replies
+# (key, parameters, the query) -> replies now, or None: the handler kept the query
+HoldingHandler = Callable[[str, str, "HeldQuery"], list[tuple[str, bytes]] | None]
 RequestHandler = Callable[[bytes], bytes]  # request payload -> the one reply
 AliveCallback = Callable[[str, bool], None]  # (token key, alive?)
 
@@ -206,6 +208,24 @@ class Querier:
         return out
 
 
+class HeldQuery:
+    """A query answered later: it stays open (its querier waits, up to its own timeout)
+    until :meth:`answer`."""
+
+    def __init__(self, query: Any) -> None:
+        self._query = query
+
+    def answer(self, replies: list[tuple[str, bytes]]) -> None:
+        """Send ``replies`` (none: the querier gets nothing) and close the query."""
+        try:
+            for rkey, payload in replies:
+                self._query.reply(rkey, payload, express=True)
+        except zenoh.ZError:
+            pass  # the querier is gone, or its session: nobody waits for these
+        finally:
+            self._query.drop()
+
+
 class Publisher:
     def __init__(self, pub: Any) -> None:
         self._pub = pub
@@ -366,6 +386,12 @@ class Bus:
             self._keep(self._s.declare_publisher(key, express=express, congestion_control=cc))
         )
 
+    def put(self, key: str, payload: bytes) -> None:
+        """One put that is never dropped (it blocks briefly while Zenoh's queue is
+        congested), sent at once: for the rare message a process must not lose, where a
+        declared publisher would be droppable."""
+        self._s.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+
     def subscribe(self, key: str, callback: Callback) -> Subscription:
         def on_sample(sample: Any) -> None:
             callback(str(sample.key_expr), _payload(sample))
@@ -388,6 +414,18 @@ class Bus:
 
         def on_query(query: Any) -> None:
             for rkey, payload in handler(str(query.key_expr), str(query.parameters)):
+                query.reply(rkey, payload, express=True)
+
+        self._keep(self._s.declare_queryable(key, on_query))
+
+    def holding_queryable(self, key: str, handler: HoldingHandler) -> None:
+        """Serve ``key`` where an answer may have to wait for an event:
+        ``handler(query key, parameters, held)`` returns the replies to send now, or None
+        once it has kept ``held`` to :meth:`HeldQuery.answer` later."""
+
+        def on_query(query: Any) -> None:
+            replies = handler(str(query.key_expr), str(query.parameters), HeldQuery(query))
+            for rkey, payload in replies or ():
                 query.reply(rkey, payload, express=True)
 
         self._keep(self._s.declare_queryable(key, on_query))

@@ -1,11 +1,13 @@
 """The world process: owns true time, moves every robot, answers poses, records ground truth.
 
 True time ``T`` is this process's monotonic clock, zero when every robot of the scenario
-has declared itself alive (the run starts then; before it, pose queries get no reply and
-agents hold still). Commands (``world/cmd/<robot>``) take effect when they arrive, under
-zero-order hold (``sim_world.world.World``). Poses are computed at the instant a query
-arrives (``world/pose/<robot>``: the pose an agent gets is as old as the reply's trip back)
-and published every period from T = 0 on (the first publication starts the agents). A
+has declared itself alive (the run starts then). A pose query before T = 0 is held and
+answered with the pose at T = 0, so agents hold still until then. Commands
+(``world/cmd/<robot>``) take effect when they arrive, under zero-order hold
+(``sim_world.world.World``). Poses are computed at the instant a query arrives
+(``world/pose/<robot>``: the pose an agent gets is as old as the reply's trip back) and
+published every period from T = 0 on. The first round starts the agents with the held
+replies, and it is never dropped, unlike later ones, which a congested router may shed. A
 command that names its sender's next sampling instant (``next_in_s``) is answered on
 ``world/pose_next/<robot>`` with the pose there under that command (``pose_ahead``), so an
 agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead"). A reply
@@ -51,7 +53,7 @@ from synform.messages import PoseMsg
 from synform.observe.checkpoint_file import CheckpointFiles, pack
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
-from synform.runtime.transport import Bus
+from synform.runtime.transport import Bus, HeldQuery
 from synform.scenario.schema import Scenario
 from synform.sim_world.checkpoint import Checkpointer, CheckpointError, Restored, restore
 from synform.sim_world.ground_truth import GroundTruth, RunRecord
@@ -118,6 +120,7 @@ class WorldProcess:
         self._boot_id = _boot_id()
         self._awaited = set(awaited)
         self._all_alive = threading.Event()
+        self._held: dict[str, HeldQuery] = {}  # pose queries before T = 0, per robot
         self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
         # The last stats of each emulator shard, and each one's first after T = 0
         # (pid, true time, cpu_s): a restarted shard starts counting its CPU again.
@@ -148,7 +151,7 @@ class WorldProcess:
         self._next_pubs = {
             rid: bus.publisher(wire.key_pose_next(fleet, rid), droppable=True) for rid in scn.robots
         }
-        bus.queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
+        bus.holding_queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
         # Drained once a period by the run loop: a report's arrival time does not matter,
         # and no thread wakes per report. Room for TELEMETRY_RING_PERIODS periods of reports.
@@ -169,20 +172,32 @@ class WorldProcess:
 
     # -- callbacks (Zenoh threads: short) --------------------------------------------------
 
-    def _on_pose_query(self, key: str, parameters: str) -> list[tuple[str, bytes]]:
+    def _on_pose_query(
+        self, key: str, parameters: str, held: HeldQuery
+    ) -> list[tuple[str, bytes]] | None:
+        """The pose now; before T = 0 the query is held and answered with the T = 0 pose
+        (the newest one per robot: a waiting agent asks again when its query times out)."""
         rid = wire.key_last(key)
         if rid not in self.scn.robots:
             self.drops.drop("pose_unknown_robot", key)
             return []
         with self._lock:
             if self._t0 is None:
-                return []  # not started: no pose yet, the agent holds
-            t = self._now_locked()
-            pose = self.gt.pose(rid, t)
-            sensed = sense(self.gt.spec, self.gt.world, rid, t)  # the robot's range sensor
-            velocity = self.gt.world.command(rid)  # what its actuators apply: its odometry
+                replaced = self._held.pop(rid, None)
+                self._held[rid] = held
+            else:
+                return [self._pose_reply(rid, self._now_locked())]
+        if replaced is not None:
+            replaced.answer([])
+        return None
+
+    def _pose_reply(self, rid: str, t: float) -> tuple[str, bytes]:
+        """A pose query's reply at true time ``t`` (under the lock)."""
+        pose = self.gt.pose(rid, t)
+        sensed = sense(self.gt.spec, self.gt.world, rid, t)  # the robot's range sensor
+        velocity = self.gt.world.command(rid)  # what its actuators apply: its odometry
         reply = PoseMsg(rid, *pose, t, sensed, velocity=velocity)
-        return [(wire.key_pose(self.scn.fleet, rid), wire.encode_pose(reply))]
+        return wire.key_pose(self.scn.fleet, rid), wire.encode_pose(reply)
 
     def _on_cmd(self, key: str, payload: bytes) -> None:
         cmd = self.drops.decoded(
@@ -321,7 +336,8 @@ class WorldProcess:
     def run(self, stop: threading.Event) -> RunRecord | None:
         """Wait for the fleet (unless resuming), run to ``duration_s`` of true time; None
         if stopped first (after a last checkpoint)."""
-        if self._t0 is None:
+        fresh = self._t0 is None
+        if fresh:
             log.info("waiting for robots %s", ", ".join([*self.scn.robots, *self._awaited]))
             while not self._all_alive.wait(0.1):
                 if stop.is_set():
@@ -333,10 +349,11 @@ class WorldProcess:
                 self.gt.note(0.0, "run_start")
             log.info("run started: %s, %g s", self.scn.name, self.gt.duration_s)
         period = self.scn.period_s
-        # Publishing at T = 0 starts every agent's clock together; a resumed world keeps
-        # the grid of its first T = 0.
-        k = math.ceil((time.monotonic() - self._t0) / period - 1e-9)
+        # The round at T = 0 (and the held queries' replies) starts every agent's clock
+        # together; a resumed world keeps the grid of its first T = 0.
+        k = 0 if fresh else math.ceil((time.monotonic() - self._t0) / period - 1e-9)
         next_checkpoint_s = 0.0
+        first_round = True
         while not stop.is_set():
             sleep_until(self._t0 + k * period)
             k += 1
@@ -346,11 +363,20 @@ class WorldProcess:
                 silent = self.dog.period(self.gt, t)
                 poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
+                held = [(q, self._pose_reply(rid, t)) for rid, q in self._held.items()]
+                self._held.clear()
+            for query, reply in held:  # the agents that asked before T = 0 start now
+                query.answer([reply])
             for rid in silent:
                 limit = self.dog.period_s * SILENT_PERIODS
                 log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
             for rid, pose in poses.items():
-                self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
+                payload = wire.encode_pose(PoseMsg(rid, *pose, t))
+                if first_round:  # it starts the waiting agents: never dropped
+                    self.bus.put(wire.key_pose(self.scn.fleet, rid), payload)
+                else:
+                    self._pose_pubs[rid].put(payload)
+            first_round = False
             self._take_telemetry()
             if ended:
                 break
