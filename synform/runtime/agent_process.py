@@ -58,6 +58,12 @@ NO_WORLD_RETRY_S = 0.1
 # Telemetry's CPU time and RSS are read every this many reports: getrusage sums over every
 # thread (~70 µs here, a tenth of a tick's Python time).
 USAGE_EVERY_REPORTS = 10
+AHEAD_MAX = 8  # poses delivered ahead waiting for the next instant (one is due)
+# An instant whose pose is late looks for it after AHEAD_POLL_S, then twice as long each
+# time up to AHEAD_POLL_MAX_S: a few wake-ups, not one every half millisecond (a fleet of
+# agents waiting that way took the CPU the world needed to answer them).
+AHEAD_POLL_S = 0.0005
+AHEAD_POLL_MAX_S = 0.004
 CLOSE_BOUND_S = 0.5  # a session close that takes longer is left to the process's exit
 
 
@@ -120,11 +126,8 @@ class AgentProcess:
         self.skipped_ticks = 0
         self._reports = 0
         self._usage = usage()
-        # (step, pose) the world delivered ahead for that instant; a late one is waited for
-        # on the condition, woken by its arrival (a poll would cost a fleet of waiting
-        # agents the CPU the world needs to answer them)
+        # (step, pose) the world delivered ahead for that instant
         self._ahead: tuple[int, PoseMsg] | None = None
-        self._ahead_arrived = threading.Condition()
         self.pose_queries = 0
         self._asked: int | None = None  # the instant the last command asked the pose of
         fleet = scn.fleet
@@ -138,7 +141,8 @@ class AgentProcess:
         self._started = threading.Event()
         self._start_lock = threading.Lock()
         bus.subscribe(f"{wire.key_prefix(fleet)}/rx/{rid}/*", self._on_rx)
-        bus.subscribe(wire.key_pose_next(fleet, rid), self._on_pose_ahead)
+        # Polled at each instant: its arrival time does not matter, only its step.
+        self._ahead_inbox = bus.inbox(wire.key_pose_next(fleet, rid), AHEAD_MAX)
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(wire.key_pose(fleet, rid), self._on_pose_published)
         bus.subscribe(wire.key_clock_control(fleet, rid), self._on_clock_fault)
@@ -196,22 +200,15 @@ class AgentProcess:
             self.drops.drop("pose_wrong_robot", key)
         return None
 
-    def _on_pose_ahead(self, key: str, payload: bytes) -> None:
-        p = self.drops.decoded(
-            key, payload, wire.decode_pose, lambda p: p.robot, "pose_malformed", "pose_wrong_robot"
-        )
-        if p is not None and p.step is not None:
-            with self._ahead_arrived:
+    def _delivered(self, step: int) -> PoseMsg | None:
+        for key, payload in self._ahead_inbox.drain():
+            p = self.drops.decoded(
+                key, payload, wire.decode_pose, lambda p: p.robot,
+                "pose_malformed", "pose_wrong_robot",
+            )  # fmt: skip
+            if p is not None and p.step is not None:
                 self._ahead = (p.step, p)
-                self._ahead_arrived.notify()
-
-    def _delivered(self, step: int, wait_s: float = 0.0) -> PoseMsg | None:
-        """The pose delivered ahead for instant ``step``, waited for up to ``wait_s``."""
-        with self._ahead_arrived:
-            self._ahead_arrived.wait_for(
-                lambda: self._ahead is not None and self._ahead[0] == step, wait_s
-            )
-            ahead = self._ahead
+        ahead = self._ahead
         return ahead[1] if ahead is not None and ahead[0] == step else None
 
     def _pose_for(self, step: int) -> tuple[PoseMsg | None, float | None]:
@@ -223,9 +220,14 @@ class AgentProcess:
             return pose, None
         q0 = time.monotonic()
         if self._asked == step:
-            pose = self._delivered(step, self._pose_timeout_s)
+            deadline, pause = q0 + self._pose_timeout_s, AHEAD_POLL_S
+            while pose is None and (left := deadline - time.monotonic()) > 0:
+                time.sleep(min(pause, left))
+                pose = self._delivered(step)
+                pause = min(2 * pause, AHEAD_POLL_MAX_S)
             return pose, 1e3 * (time.monotonic() - q0)
         self.pose_queries += 1
+        q0 = time.monotonic()
         pose = self._fetch_pose()
         return pose, 1e3 * (time.monotonic() - q0)
 
