@@ -1,11 +1,12 @@
-"""The monitor's pure parts: true time from pose publications, and pose instants."""
+"""The monitor's pure parts: true time from pose publications, pose instants, and link
+delays from matched payloads."""
 
 from __future__ import annotations
 
 import pytest
 
 from synform.messages import PoseMsg
-from synform.runtime.monitor_process import PoseGroups, TrueClock
+from synform.runtime.monitor_process import DelayMatcher, PoseGroups, TrueClock
 
 
 def test_true_clock_takes_the_least_delayed_publication() -> None:
@@ -43,3 +44,30 @@ def test_pose_groups_let_a_later_instant_close_an_incomplete_one() -> None:
     g.add(_pose("a", 0.1))  # b's pose of 0.1 was dropped (poses are droppable)
     assert g.add(_pose("a", 0.2)) == [(0.1, {"a": (1.0, 2.0, 0.5)})]
     assert g.flush() == [(0.2, {"a": (1.0, 2.0, 0.5)})]
+
+
+def test_a_delivery_is_matched_to_its_tx_by_payload_exactly() -> None:
+    m = DelayMatcher()
+    assert m.tx(b"a", 10.0) == []
+    assert m.tx(b"b", 10.1) == []
+    assert m.rx("rx/f2/f1", b"b", 10.4) == (pytest.approx(0.3, abs=1e-12), False)
+    assert m.rx("rx/f1/leader", b"a", 10.5) == (pytest.approx(0.5, abs=1e-12), False)
+    # The same message on a second link (a leader with two followers): its own delay.
+    assert m.rx("rx/f3/f1", b"b", 10.2) == (pytest.approx(0.1, abs=1e-12), False)
+
+
+def test_a_delivery_that_overtook_its_tx_waits_for_it() -> None:
+    m = DelayMatcher()
+    assert m.rx("rx/f1/leader", b"a", 5.0005) == (None, False)
+    assert m.tx(b"a", 5.0) == [("rx/f1/leader", 5.0005, pytest.approx(0.0005, abs=1e-12))]
+    assert m.tx(b"a", 6.0) == []  # matched once only
+
+
+def test_memory_is_bounded_and_a_forgotten_delivery_is_told() -> None:
+    m = DelayMatcher(size=2)
+    for k in range(3):
+        m.tx(bytes([k]), float(k))
+    assert m.rx("rx/f1/leader", bytes([0]), 9.0) == (None, False)  # its tx was forgotten
+    assert m.rx("rx/f1/leader", b"x", 9.1) == (None, False)
+    assert m.rx("rx/f1/leader", b"y", 9.2) == (None, True)  # the oldest waiting one goes
+    assert m.rx("rx/f1/leader", bytes([2]), 9.5) == (pytest.approx(7.5), False)

@@ -104,7 +104,36 @@ class PoseGroups:
         return out
 
 
-def _bound(d: OrderedDict, size: int = TX_REMEMBERED) -> bool:
+class DelayMatcher:
+    """Each delivery (``rx``) matched to its message's ``tx`` by payload (the emulator
+    relays bytes unchanged): the link delay as this process saw both arrive. A delivery
+    that overtook its tx on the way here (almost no delay) waits for it. Both sides keep at
+    most ``size`` payloads, forgetting the oldest.
+    """
+
+    def __init__(self, size: int = TX_REMEMBERED) -> None:
+        self._size = size
+        self._tx: OrderedDict[bytes, float] = OrderedDict()  # payload -> arrival
+        self._early_rx: OrderedDict[bytes, list[tuple[str, float]]] = OrderedDict()
+
+    def tx(self, payload: bytes, arrival_s: float) -> list[tuple[str, float, float]]:
+        """``(rx key, its arrival, delay)`` of the deliveries of ``payload`` that came first."""
+        self._tx[payload] = arrival_s
+        _bound(self._tx, self._size)
+        return [(key, at_s, at_s - arrival_s) for key, at_s in self._early_rx.pop(payload, [])]
+
+    def rx(self, key: str, payload: bytes, arrival_s: float) -> tuple[float | None, bool]:
+        """The delay of this delivery (None until its tx arrives), and whether a delivery
+        still waiting for its tx was forgotten to make room (sent before this process
+        listened, or never sent)."""
+        sent_s = self._tx.get(payload)
+        if sent_s is not None:
+            return arrival_s - sent_s, False
+        self._early_rx.setdefault(payload, []).append((key, arrival_s))
+        return None, _bound(self._early_rx, self._size)
+
+
+def _bound(d: OrderedDict, size: int) -> bool:
     """Forget the oldest entry beyond ``size``; whether one was forgotten."""
     if len(d) <= size:
         return False
@@ -127,9 +156,8 @@ class Monitor:
         self._queue: queue.Queue[tuple[str, str, bytes, float]] = queue.Queue(QUEUE_MAX)
         self._groups = PoseGroups(frozenset(scn.robots))
         self._pose: dict[str, Pose] = {}
-        self._tx: OrderedDict[bytes, float] = OrderedDict()  # payload -> arrival
+        self._delays = DelayMatcher()
         self._before_clock: deque[tuple[str, bytes, float]] = deque()
-        self._early_rx: OrderedDict[bytes, list[tuple[str, float]]] = OrderedDict()
         self._faults = deque(
             sorted(fault_window_events(scn.network, scn.duration_s), key=lambda e: e["t_s"])
         )
@@ -236,30 +264,24 @@ class Monitor:
             self.logger.link_stats(t, stats)
 
     def _on_tx(self, key: str, payload: bytes, arrival_s: float) -> None:
-        # The emulator forwards the same bytes, so the payload itself identifies a message.
-        self._tx[payload] = arrival_s
-        _bound(self._tx)
-        # A delivery with (almost) no delay can overtake its tx on the way to this process.
-        for rx_key, rx_arrival_s in self._early_rx.pop(payload, []):
-            self._link_delay(rx_key, rx_arrival_s, arrival_s)
+        for rx_key, rx_arrival_s, delay_s in self._delays.tx(payload, arrival_s):
+            self._link_delay(rx_key, rx_arrival_s, delay_s)
 
     def _on_rx(self, key: str, payload: bytes, arrival_s: float) -> None:
-        sent_s = self._tx.get(payload)
-        if sent_s is None:
-            self._early_rx.setdefault(payload, []).append((key, arrival_s))
-            if _bound(self._early_rx):  # sent before we listened, or never sent at all
-                self.drops.drop("rx_unmatched", key)
-            return
-        self._link_delay(key, arrival_s, sent_s)
+        delay_s, forgot = self._delays.rx(key, payload, arrival_s)
+        if forgot:
+            self.drops.drop("rx_unmatched", key)
+        if delay_s is not None:
+            self._link_delay(key, arrival_s, delay_s)
 
-    def _link_delay(self, key: str, arrival_s: float, sent_s: float) -> None:
+    def _link_delay(self, key: str, arrival_s: float, delay_s: float) -> None:
         receiver, _, sender = key[self._prefix_len + 3 :].partition("/")
         t = self.clock.true_time(arrival_s)
         if t is None or (sender, receiver) not in self.logger.scn.links:
             self.drops.drop("rx_unknown_link", key)
             return
         self.seen["rx"] += 1
-        self.logger.link_delay(t, sender, receiver, arrival_s - sent_s)
+        self.logger.link_delay(t, sender, receiver, delay_s)
 
     def _on_alive(self, key: str, payload: bytes, arrival_s: float) -> None:
         self._alive_event(key, True, arrival_s)
