@@ -32,6 +32,9 @@ CONFIGS = REPO / "configs"
 # docs/reliability.md, "Tests that cannot flake").
 REALTIME_LANES = 3
 _REALTIME_MODULES: set[str] = set()
+# Real-time modules that take no lane: one router and a command-line call or two, mostly
+# asleep, no bound on a time (each says ``LIGHT = True``).
+_LIGHT_MODULES: set[str] = set()
 # Each parallel worker picks the ports of its routers in a range of its own, below the
 # kernel's ephemeral range (32768-60999 by default): a port one worker found free and has
 # not bound yet is never another worker's choice.
@@ -67,15 +70,19 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     Then the modules are put in the order the workers take them (``--no-loadscope-reorder``):
     first as many of the modules that say how long they run (``LONG_RUN_S``) as there are
     lanes, the longest first, so that none of them starts late and ends the suite alone;
-    then the deterministic modules, on the worker left over; then the other real-time
-    modules, the long ones first; last a module that takes every lane (``EXCLUSIVE``): it
-    waits for the others' lanes, and at the end nothing else is left to wait."""
+    then the deterministic modules, on the worker left over; then the real-time modules
+    that take no lane (``LIGHT``), which that worker runs beside the fleets; then the other
+    real-time modules, the long ones first; last a module that takes every lane
+    (``EXCLUSIVE``): it waits for the others' lanes, and at the end nothing else is left to
+    wait."""
     modules: dict[str, list[pytest.Item]] = {}
     for item in items:
         if "procs" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.realtime)
         if item.get_closest_marker("realtime") is not None:
             _REALTIME_MODULES.add(item.module.__name__)
+            if getattr(item.module, "LIGHT", False):
+                _LIGHT_MODULES.add(item.module.__name__)
         modules.setdefault(item.module.__name__, []).append(item)
 
     realtime = sorted(
@@ -83,9 +90,10 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         key=lambda m: -getattr(modules[m][0].module, "LONG_RUN_S", 0),
     )  # stable: collection order among the others
     exclusive = [m for m in realtime if getattr(modules[m][0].module, "EXCLUSIVE", False)]
-    shared = [m for m in realtime if m not in exclusive]
+    light = [m for m in realtime if m in _LIGHT_MODULES]
+    shared = [m for m in realtime if m not in exclusive and m not in light]
     deterministic = [m for m in modules if m not in _REALTIME_MODULES]
-    order = shared[:REALTIME_LANES] + deterministic + shared[REALTIME_LANES:] + exclusive
+    order = shared[:REALTIME_LANES] + deterministic + light + shared[REALTIME_LANES:] + exclusive
     items[:] = [item for m in order for item in modules[m]]
 
 
@@ -93,34 +101,50 @@ class _Lanes:
     """Under pytest-xdist, a module with real-time tests first takes a lane (a file lock
     shared by the session's workers) and keeps it to its last test's teardown, module-scoped
     fleets included; a module that says ``EXCLUSIVE`` (a fleet that fills the machine) takes
-    every lane. Takers wait in turn at a gate (another lock), so that a freed lane goes to
-    the worker that waits, not to the one that just freed it and would take it again at
-    once. Taken before a test's timeout starts: waiting is not the test's time."""
+    every lane once all are free, never ahead of a module waiting for one. Takers wait in
+    turn at a gate (another lock), so that a freed lane goes to the worker that waits, not
+    to the one that just freed it and would take it again at once. Taken before a test's
+    timeout starts: waiting is not the test's time."""
 
     def __init__(self) -> None:
         self.held: list = []
 
     def take(self, folder: Path, exclusive: bool) -> None:
         with (folder / "lane-gate").open("a") as gate:
-            fcntl.flock(gate, fcntl.LOCK_EX)
-            if exclusive:  # all of them, in order
-                for lane in range(REALTIME_LANES):
-                    f = (folder / f"lane-{lane}").open("a")
-                    fcntl.flock(f, fcntl.LOCK_EX)
-                    self.held.append(f)
-            while not self.held:
-                for lane in range(REALTIME_LANES):
-                    f = (folder / f"lane-{lane}").open("a")
-                    try:
-                        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    except BlockingIOError:
-                        f.close()
-                        continue
-                    self.held.append(f)
-                    break
-                else:
-                    time.sleep(0.1)  # every lane taken: wait for a module to end
-            fcntl.flock(gate, fcntl.LOCK_UN)
+            while True:
+                fcntl.flock(gate, fcntl.LOCK_EX)
+                try:
+                    taken = self._all_free(folder) if exclusive else self._one(folder)
+                finally:
+                    fcntl.flock(gate, fcntl.LOCK_UN)
+                if taken:
+                    return
+                time.sleep(0.1)  # a lane is busy: a module waiting for one goes first
+
+    def _one(self, folder: Path) -> bool:
+        """The first lane that frees (the gate held meanwhile: the next taker waits)."""
+        while True:
+            for lane in range(REALTIME_LANES):
+                if self._try(folder, lane):
+                    return True
+            time.sleep(0.1)  # every lane taken: wait for a module to end
+
+    def _all_free(self, folder: Path) -> bool:
+        """Every lane if all are free now, else none."""
+        if all(self._try(folder, lane) for lane in range(REALTIME_LANES)):
+            return True
+        self.release()
+        return False
+
+    def _try(self, folder: Path, lane: int) -> bool:
+        f = (folder / f"lane-{lane}").open("a")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.close()
+            return False
+        self.held.append(f)
+        return True
 
     def release(self) -> None:
         for f in self.held:
@@ -135,7 +159,11 @@ _LANES = _Lanes()
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     module = item.module.__name__
-    laned = "PYTEST_XDIST_WORKER" in os.environ and module in _REALTIME_MODULES
+    laned = (
+        "PYTEST_XDIST_WORKER" in os.environ
+        and module in _REALTIME_MODULES
+        and module not in _LIGHT_MODULES
+    )
     if laned and not _LANES.held:
         # The workers' base folders share the session's parent folder (pytest's tmp plugin).
         folder = item.config._tmp_path_factory.getbasetemp().parent

@@ -22,6 +22,7 @@ from runtime_procs import synform
 from synform.runtime.transport import free_endpoint
 
 pytestmark = pytest.mark.realtime
+LONG_RUN_S = 27  # about how long this module runs: the longest start first (conftest)
 
 DURATION_S = 22.0
 KILL_AT_S = 10.0

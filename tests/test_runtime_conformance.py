@@ -31,6 +31,8 @@ from runtime_procs import Lines, synform
 
 from synform.runtime.transport import free_endpoint
 
+LONG_RUN_S = 15  # about how long this module runs: the longest start first (conftest)
+
 SCENARIO = """
 name = "conformance"
 duration_s = 12.0

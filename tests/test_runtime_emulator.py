@@ -18,6 +18,8 @@ from synform.runtime.connect import fetch_scenario
 from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario
 
+LIGHT = True  # a router and a process or two, no fleet: no lane (conftest)
+
 SCENARIO = """
 name = "relay"
 [network]

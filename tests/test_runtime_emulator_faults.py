@@ -27,6 +27,8 @@ from synform.assembly.fault_control import FaultControl
 from synform.runtime.transport import Bus, free_endpoint
 from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 
+LONG_RUN_S = 11  # about how long this module runs: the longest start first (conftest)
+
 PERIOD_S = 0.1
 SEND_EVERY_S = 0.01
 WAIT_S = 60.0  # deadline of every wait for a condition (and of `synform fault`'s answer)

@@ -16,6 +16,8 @@ from synform import wire
 from synform.messages import PoseMsg, Telemetry
 from synform.runtime.transport import Bus, free_endpoint
 
+LIGHT = True  # a router and a process or two, no fleet: no lane (conftest)
+
 SCENARIO = "paper_4_1_line"
 
 

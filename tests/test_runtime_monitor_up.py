@@ -33,6 +33,7 @@ from synform.sim_world.formation import formation_error_m
 from synform.sim_world.unicycle import step_pose
 
 pytestmark = pytest.mark.realtime
+LONG_RUN_S = 10  # about how long this module runs: the longest start first (conftest)
 
 DELAY_S, FAULT_DELAY_S, FAULT_AT_S, FAULT_FOR_S = 0.3, 0.4, 2.0, 1.5
 SETS = [

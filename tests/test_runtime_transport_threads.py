@@ -18,6 +18,7 @@ import pytest
 from synform.runtime.transport import Bus, free_endpoint
 
 pytestmark = pytest.mark.realtime
+LIGHT = True  # a router and a process or two, no fleet: no lane (conftest)
 
 CLIENT = """
 import json, os, sys, threading, time

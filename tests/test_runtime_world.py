@@ -16,6 +16,8 @@ from synform import wire
 from synform.messages import CommandMsg, PoseMsg, Sensed
 from synform.runtime.transport import Bus, HeldQuery, free_endpoint
 
+LONG_RUN_S = 15  # about how long this module runs: the longest start first (conftest)
+
 SOLO = """
 name = "solo"
 duration_s = 2.0

@@ -20,6 +20,7 @@ from synform.security.acl import ROUTER
 from synform.security.credentials import SecurityError, load_overlay, process_file, write_secrets
 
 pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
+LIGHT = True  # a router and a process or two, no fleet: no lane (conftest)
 
 SCENARIO = "paper_4_1_line"
 

@@ -22,6 +22,7 @@ from synform.security.credentials import load_overlay
 from synform.security.forgery_probe import forged_keys_for, probe_forgery
 
 pytestmark = pytest.mark.timeout(120)
+LONG_RUN_S = 25  # about how long this module runs: the longest start first (conftest)
 
 SCENARIO = "paper_4_1_line"  # three robots, no delay: this seed settles at 8.5 s in sim
 DURATION_S = 16.0

@@ -24,6 +24,7 @@ from synform.security.diagnostics import diagnose_connect
 from synform.security.forgery_probe import forged_keys_for, probe_forgery
 
 pytestmark = [pytest.mark.timeout(60), pytest.mark.realtime]
+LIGHT = True  # a router and a process or two, no fleet: no lane (conftest)
 
 
 @dataclass

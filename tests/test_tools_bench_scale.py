@@ -16,6 +16,8 @@ from synform.scenario.loading import scenario_from_dict
 from synform.tools.bench.scale import summarize_run
 from synform.tools.formation_gen import slots, to_toml, tree_scenario
 
+LONG_RUN_S = 10  # about how long this module runs: the longest start first (conftest)
+
 
 @pytest.mark.parametrize(("n", "branching"), [(1, 2), (7, 2), (40, 3), (100, 2)])
 def test_generated_tree_is_balanced_and_its_slots_do_not_collide(n: int, branching: int) -> None:

@@ -14,6 +14,7 @@ from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.security.forgery_probe import forged_keys_for
 
 pytestmark = pytest.mark.timeout(120)
+LIGHT = True  # a router and a process or two, no fleet: no lane (conftest)
 
 
 def test_check_acl_finds_that_f1_cannot_publish_as_another_robot(procs, tmp_path: Path) -> None:

@@ -387,9 +387,9 @@ class Bus:
         )
 
     def put(self, key: str, payload: bytes) -> None:
-        """One put that is never dropped (it blocks briefly while Zenoh's queue is
-        congested), sent at once: for the rare message a process must not lose, where a
-        declared publisher would be droppable."""
+        """One put, sent at once and never dropped (it blocks briefly while Zenoh's queue
+        is congested): for the rare message that must arrive on a key whose declared
+        publisher is droppable (the world's first round of poses)."""
         self._s.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
 
     def subscribe(self, key: str, callback: Callback) -> Subscription:
