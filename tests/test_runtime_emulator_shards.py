@@ -24,7 +24,7 @@ from scipy import stats as sps
 
 from synform import assembly, wire
 from synform.assembly.shards import ShardError, owned_links, parse_shard, robot_shards
-from synform.runtime.transport import Bus, free_endpoint
+from synform.runtime.transport import Bus, free_endpoint, free_ports
 from synform.scenario.loading import load_scenario
 from synform.security.credentials import load_overlay, write_secrets
 
@@ -60,11 +60,11 @@ phi_deg = 0.0
 
 
 def _shards(procs, path: Path, secrets: Path | None = None) -> list[str]:
-    eps = [free_endpoint(), free_endpoint()]
+    eps = [f"tcp/127.0.0.1:{port}" for port in free_ports(2)]  # distinct
     login = [] if secrets is None else ["--secrets", str(secrets)]
     for i, ep in enumerate(eps):
-        other = eps[1 - i]
-        args = ["--scenario", str(path), "--listen", ep, "--shard", f"{i + 1}/2", "--peer", other]
+        peers = ["--peer", eps[0]] if i else []  # shard 2 dials shard 1 (docs/network.md)
+        args = ["--scenario", str(path), "--listen", ep, "--shard", f"{i + 1}/2", *peers]
         procs.start(synform("emulator", *args, *login))
     return eps
 

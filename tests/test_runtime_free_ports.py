@@ -31,3 +31,24 @@ def test_a_bad_range_is_named(monkeypatch, value: str, message: str) -> None:
 def test_without_the_range_the_kernel_chooses(monkeypatch) -> None:
     monkeypatch.delenv(PORT_RANGE_ENV, raising=False)
     assert len(set(free_ports(4))) == 4
+
+
+@pytest.mark.parametrize("ranged", [True, False])
+def test_a_port_to_avoid_is_never_chosen(monkeypatch, ranged: bool) -> None:
+    """A port chosen for a router that has not bound it yet is free too: ``avoid`` keeps a
+    second choice (another shard's) off it."""
+    with socket.socket() as a, socket.socket() as b:  # two ports that were free a moment ago
+        a.bind(("127.0.0.1", 0))
+        b.bind(("127.0.0.1", 0))
+        first, second = sorted((a.getsockname()[1], b.getsockname()[1]))
+    if ranged:
+        monkeypatch.setenv(PORT_RANGE_ENV, f"{first}-{first}")
+        with pytest.raises(TransportError, match="fewer than 1 free ports"):
+            free_ports(1, avoid={first})
+        monkeypatch.setenv(PORT_RANGE_ENV, f"{first}-{second}")
+        chosen = {free_ports(1, avoid={first})[0] for _ in range(50)}
+        assert first not in chosen and all(first < p <= second for p in chosen)
+    else:
+        monkeypatch.delenv(PORT_RANGE_ENV, raising=False)
+        chosen = free_ports(50)
+        assert not set(free_ports(50, avoid=set(chosen))) & set(chosen)

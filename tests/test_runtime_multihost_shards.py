@@ -100,7 +100,7 @@ def test_two_shards_on_two_hosts_serve_agents_on_three(
     shards = [
         on(host, ROUTER, "emulator", "--scenario", SCENARIO, "--set", f"duration_s={DURATION_S}",
            "--listen", lan.router(host), "--shard", f"{i}/2",
-           "--peer", lan.router(routers[3 - i]))
+           *(("--peer", lan.router(routers[1])) if i == 2 else ()))
         for i, host in routers.items()
     ]  # fmt: skip
     metrics = tmp_path / "m.json"

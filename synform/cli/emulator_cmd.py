@@ -49,7 +49,8 @@ log = logging.getLogger("synform.emulator")
     "--peer",
     "peers",
     multiple=True,
-    help="Endpoint of another shard's router to connect to (repeatable).",
+    help="Endpoint of a shard before this one to connect to (repeatable; each pair of "
+    "routers is connected from one side).",
 )
 @secrets_option
 @config_errors

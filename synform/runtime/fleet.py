@@ -131,7 +131,7 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
         shard_eps = shard_endpoints(endpoint, run.emulators)
         for i, ep in enumerate(shard_eps, start=1):
             mesh = [] if run.emulators == 1 else ["--shard", f"{i}/{run.emulators}"]
-            mesh += [a for peer in shard_eps if peer != ep for a in ("--peer", peer)]
+            mesh += [a for peer in shard_eps[: i - 1] for a in ("--peer", peer)]  # dial down
             em_args = ["emulator", "--scenario", str(run.scenario_path), *set_args]
             sup.spawn(
                 wire.emulator_name(i, run.emulators), [*em_args, "--listen", ep, *mesh, *logins]
@@ -200,11 +200,12 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
 
 
 def shard_endpoints(endpoint: str, count: int) -> list[str]:
-    """``endpoint`` for shard 1 and a free port on the same host for each other shard."""
+    """``endpoint`` for shard 1 and a free port on the same host for each other shard
+    (never ``endpoint``'s own: its router may not have bound it yet)."""
     proto, _, rest = endpoint.partition("/")
-    host = rest.rpartition(":")[0]
-    bind = host.strip("[]")
-    return [endpoint, *(f"{proto}/{host}:{port}" for port in free_ports(count - 1, bind))]
+    host, _, own = rest.rpartition(":")
+    others = free_ports(count - 1, host.strip("[]"), avoid={int(own)})
+    return [endpoint, *(f"{proto}/{host}:{port}" for port in others)]
 
 
 def _unclean(child: Child) -> str:

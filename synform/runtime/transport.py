@@ -20,7 +20,7 @@ import re
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 import zenoh
@@ -59,22 +59,26 @@ def _port_range() -> tuple[int, int] | None:
     return lo, hi
 
 
-def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
-    """``n`` distinct TCP ports on ``host`` that are free right now: the kernel's choice, or
+def free_ports(n: int, host: str = "127.0.0.1", avoid: Collection[int] = ()) -> list[int]:
+    """``n`` distinct TCP ports on ``host`` that are free right now, none of ``avoid``
+    (ports already chosen for a router that has not bound them yet): the kernel's choice, or
     random ones within ``$SYNFORM_PORT_RANGE``. A port is free until someone binds it, so
     pickers that run at once (parallel test workers) each get a range of their own."""
     span = _port_range()
-    socks: list[socket.socket] = []
+    socks: list[socket.socket] = []  # held bound until all are chosen: each one differs
+    chosen: list[int] = []
     try:
         if span is None:
-            for _ in range(n):
+            while len(chosen) < n:
                 socks.append(socket.socket())
                 socks[-1].bind((host, 0))
+                if (port := socks[-1].getsockname()[1]) not in avoid:
+                    chosen.append(port)
         else:
-            ports = list(range(span[0], span[1] + 1))
+            ports = [p for p in range(span[0], span[1] + 1) if p not in avoid]
             random.shuffle(ports)
             for port in ports:
-                if len(socks) == n:
+                if len(chosen) == n:
                     break
                 sock = socket.socket()
                 try:
@@ -83,9 +87,10 @@ def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
                     sock.close()
                     continue
                 socks.append(sock)
-            if len(socks) < n:
+                chosen.append(port)
+            if len(chosen) < n:
                 raise TransportError(f"{PORT_RANGE_ENV}: fewer than {n} free ports in {span}")
-        return [sock.getsockname()[1] for sock in socks]
+        return chosen
     finally:
         for sock in socks:
             sock.close()
@@ -132,7 +137,9 @@ _NO_SHM = {"shared_memory": {"enabled": False}}
 
 def router_config(listen: list[str], peers: list[str] | None = None) -> dict[str, Any]:
     """A router listening on ``listen`` and connected to the routers at ``peers`` (a mesh:
-    Zenoh retries a peer until it answers, and again whenever the link drops)."""
+    Zenoh retries a peer until it answers, and again whenever the link drops). Connect each
+    pair of routers from one side only: two that dial each other at once can both drop the
+    link (Zenoh's concurrent opening of one session from both ends)."""
     return {
         "mode": "router",
         "listen": {"endpoints": [check_endpoint(e) for e in listen]},

@@ -41,7 +41,7 @@ from synform import wire
 from synform.runtime.connect import fetch_scenario
 from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import sleep_until, tune_process
-from synform.runtime.transport import Bus, free_endpoint
+from synform.runtime.transport import Bus, free_ports
 from synform.tools.bench.stats import summary_ms
 
 PAYLOAD_BYTES = 200  # about a state message with a short trajectory
@@ -109,12 +109,12 @@ def scheduler_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
 
 def _start_shards(path: Path, shards: int, log: IO[str]) -> tuple[list[str], list]:
     """The emulator (or a mesh of ``shards``) on loopback: endpoints and processes."""
-    eps = [free_endpoint() for _ in range(shards)]
+    eps = [f"tcp/127.0.0.1:{port}" for port in free_ports(shards)]  # distinct
     procs = []
     for i, ep in enumerate(eps, start=1):
         cmd = [sys.executable, "-m", "synform", "emulator", "--scenario", str(path), "--listen", ep]
         if shards > 1:
-            cmd += ["--shard", f"{i}/{shards}", *(a for e in eps if e != ep for a in ("--peer", e))]
+            cmd += ["--shard", f"{i}/{shards}", *(a for e in eps[: i - 1] for a in ("--peer", e))]
         procs.append(subprocess.Popen(cmd, stdout=log, stderr=log))
     return eps, procs
 
