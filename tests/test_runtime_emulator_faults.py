@@ -154,12 +154,19 @@ def test_set_changes_traffic_at_once_clear_restores_it_and_stats_count(emulator)
         last_k = len(traffic.sent) - 1
         wait_until(lambda: last_k in traffic.received("f2"), "last delivery")
         shown = fault(ep, "--json", "show")
+
+        def settled(stats: dict) -> bool:
+            """Every message counted, and every copy the model delivered on leader->f1
+            relayed (f1's last copies may still wait out their delay after f2's arrived)."""
+            f1 = stats["links"]["leader->f1"]
+            return (
+                stats["links"]["leader->f2"]["sent"] == len(traffic.sent)
+                and stats["relay"]["leader->f1"]["relayed"] == f1["delivered"]
+            )
+
         wait_until(
-            lambda: (
-                traffic.stats
-                and traffic.stats[-1]["links"]["leader->f2"]["sent"] == len(traffic.sent)
-            ),
-            "stats of every message",
+            lambda: traffic.stats and settled(traffic.stats[-1]),
+            "stats of every message and every copy relayed",
         )
     sent = set(range(len(traffic.sent)))
     during = traffic.sent_between(t_set + PERIOD_S, t_clear_cli)
