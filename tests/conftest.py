@@ -43,6 +43,18 @@ if (_WORKER := os.environ.get("PYTEST_XDIST_WORKER", "")).startswith("gw"):
     os.environ.setdefault(PORT_RANGE_ENV, f"{_first}-{_first + 1_999}")
 
 
+# Workers for ``-n auto`` (pyproject's addopts): the real-time fleets mostly sleep, so the
+# whole suite runs four workers on two cores; the deterministic part alone is CPU-bound,
+# and a worker per core there saves the other workers' collection (each imports the suite).
+SUITE_WORKERS = 4
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    if "not realtime" in (config.option.markexpr or ""):
+        return os.cpu_count() or 1
+    return SUITE_WORKERS
+
+
 @pytest.fixture
 def configs() -> Path:
     return CONFIGS

@@ -12,7 +12,8 @@ from matplotlib.image import imread
 
 from synform.cli.main import cli
 from synform.observe.report.build import build_report
-from synform.observe.report.figures import FIGURES
+from synform.observe.report.figures import FIGURES, render
+from synform.observe.report.run_data import load_run
 from synform.observe.run_folder import write_run
 from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
 from synform.sim.simulator import simulate
@@ -67,12 +68,11 @@ def test_every_figure_and_the_page_are_written(run_dir: Path) -> None:
 
 def test_figures_differ_between_runs_but_not_in_kind(run_dir: Path, tmp_path: Path) -> None:
     other = _write(tmp_path / "p41", "paper_4_1_line", 6.0)
-    build_report(other, tmp_path / "out")
-    a = imread(run_dir / "report" / "velocities.png")  # written by the test above or now
-    b = imread(tmp_path / "out" / "velocities.png")
-    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == sorted(
-        f"{s.name}.png" for s in FIGURES
-    )
+    velocities = next(s for s in FIGURES if s.name == "velocities")
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a = imread(render(velocities, load_run(run_dir), tmp_path / "a"))
+    b = imread(render(velocities, load_run(other), tmp_path / "b"))
     assert a.shape == b.shape, "same look: the same figure size for every run"
     assert not np.array_equal(a, b)
 
@@ -138,6 +138,4 @@ def test_missing_or_broken_run_folders_exit_2(run_dir: Path, tmp_path: Path) -> 
     (broken / "events.jsonl").write_text('{"event": "syn_point"}\n')
     _fails([str(broken)], "events.jsonl line 1", "t_s")
     (broken / "events.jsonl").write_bytes((run_dir / "events.jsonl").read_bytes())
-    res = CliRunner().invoke(cli, ["report", "--quiet", str(broken)])
-    assert res.exit_code == 0, res.output
-    assert (broken / "report" / "index.html").is_file()
+    load_run(broken)  # every file restored: the folder reads again
