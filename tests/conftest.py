@@ -62,10 +62,20 @@ def configs() -> Path:
 
 @pytest.fixture
 def procs():
-    """Processes a test starts, stopped (and their logs shown on failure) at its end."""
+    """Processes a test starts, stopped at its end (on a failure, first: their unread
+    output goes into the report, see ``pytest_runtest_makereport``)."""
     p = Procs()
     yield p
     p.cleanup()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
+    report = (yield).get_result()
+    procs = getattr(item, "funcargs", {}).get("procs")
+    failed = report.when == "call" and report.failed and isinstance(procs, Procs)
+    if failed and (logs := procs.cleanup()):
+        report.sections.append(("processes' output", logs))
 
 
 @pytest.fixture(scope="session")
@@ -84,8 +94,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     lanes, the longest first, so that none of them starts late and ends the suite alone;
     then the deterministic modules, on the worker left over; then the real-time modules
     that take no lane (``LIGHT``), which that worker runs beside the fleets; then the other
-    real-time modules, the long ones first; last a module that takes every lane
-    (``EXCLUSIVE``): it waits for the others' lanes, and at the end nothing else is left to
+    real-time modules, the long ones first; last the modules that take more than one lane
+    (``LANES``): they wait for the others' lanes, and at the end nothing else is left to
     wait."""
     modules: dict[str, list[pytest.Item]] = {}
     for item in items:
@@ -101,19 +111,19 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         (m for m in modules if m in _REALTIME_MODULES),
         key=lambda m: -getattr(modules[m][0].module, "LONG_RUN_S", 0),
     )  # stable: collection order among the others
-    exclusive = [m for m in realtime if getattr(modules[m][0].module, "EXCLUSIVE", False)]
+    wide = [m for m in realtime if _lanes_of(modules[m][0]) > 1]
     light = [m for m in realtime if m in _LIGHT_MODULES]
-    shared = [m for m in realtime if m not in exclusive and m not in light]
+    shared = [m for m in realtime if m not in wide and m not in light]
     deterministic = [m for m in modules if m not in _REALTIME_MODULES]
-    order = shared[:REALTIME_LANES] + deterministic + light + shared[REALTIME_LANES:] + exclusive
+    order = shared[:REALTIME_LANES] + deterministic + light + shared[REALTIME_LANES:] + wide
     items[:] = [item for m in order for item in modules[m]]
 
 
 class _Lanes:
     """Under pytest-xdist, a module with real-time tests first takes a lane (a file lock
     shared by the session's workers) and keeps it to its last test's teardown, module-scoped
-    fleets included; a module that says ``EXCLUSIVE`` (a fleet that fills the machine) takes
-    every lane once all are free, never ahead of a module waiting for one. Takers wait in
+    fleets included; a module that says ``LANES = n`` (a fleet that fills much of the
+    machine) takes n lanes once n are free, never ahead of a module waiting for one. Takers wait in
     turn at a gate (another lock), so that a freed lane goes to the worker that waits, not
     to the one that just freed it and would take it again at once. Taken before a test's
     timeout starts: waiting is not the test's time."""
@@ -121,12 +131,12 @@ class _Lanes:
     def __init__(self) -> None:
         self.held: list = []
 
-    def take(self, folder: Path, exclusive: bool) -> None:
+    def take(self, folder: Path, lanes: int) -> None:
         with (folder / "lane-gate").open("a") as gate:
             while True:
                 fcntl.flock(gate, fcntl.LOCK_EX)
                 try:
-                    taken = self._all_free(folder) if exclusive else self._one(folder)
+                    taken = self._free(folder, lanes) if lanes > 1 else self._one(folder)
                 finally:
                     fcntl.flock(gate, fcntl.LOCK_UN)
                 if taken:
@@ -141,10 +151,11 @@ class _Lanes:
                     return True
             time.sleep(0.1)  # every lane taken: wait for a module to end
 
-    def _all_free(self, folder: Path) -> bool:
-        """Every lane if all are free now, else none."""
-        if all(self._try(folder, lane) for lane in range(REALTIME_LANES)):
-            return True
+    def _free(self, folder: Path, lanes: int) -> bool:
+        """``lanes`` lanes if that many are free now, else none."""
+        for lane in range(REALTIME_LANES):
+            if self._try(folder, lane) and len(self.held) == lanes:
+                return True
         self.release()
         return False
 
@@ -168,6 +179,10 @@ class _Lanes:
 _LANES = _Lanes()
 
 
+def _lanes_of(item: pytest.Item) -> int:
+    return min(getattr(item.module, "LANES", 1), REALTIME_LANES)
+
+
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     module = item.module.__name__
@@ -179,7 +194,7 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
     if laned and not _LANES.held:
         # The workers' base folders share the session's parent folder (pytest's tmp plugin).
         folder = item.config._tmp_path_factory.getbasetemp().parent
-        _LANES.take(folder, getattr(item.module, "EXCLUSIVE", False))
+        _LANES.take(folder, _lanes_of(item))
     yield
     if _LANES.held and (nextitem is None or nextitem.module.__name__ != module):
         _LANES.release()

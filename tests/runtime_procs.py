@@ -17,6 +17,7 @@ import uuid
 from pathlib import Path
 
 MARK_ENV = "SYNFORM_TEST_MARK"
+WAIT_S = 60.0  # how long a test waits for a condition that normally holds within seconds
 
 
 def synform(*args: str) -> list[str]:
@@ -63,17 +64,40 @@ class Procs:
             time.sleep(0.1)
         return pids
 
-    def cleanup(self) -> None:
+    def cleanup(self) -> str:
+        """Kill every process left; what they wrote that nobody read (stdout and stderr
+        not consumed by the test), each under its command line, for a failure's report."""
         for p in self.started:
             if p.poll() is None:
                 p.kill()
-            p.wait()
-            for f in (p.stdout, p.stderr):
-                if f is not None:
-                    f.close()
-        for pid in marked_pids(self.mark):
+        for pid in marked_pids(self.mark):  # their children too: they may hold the pipes
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
+        logs = []
+        for p in self.started:
+            p.wait()
+            for name, f in (("stdout", p.stdout), ("stderr", p.stderr)):
+                if f is None or f.closed:
+                    continue
+                reader = getattr(f, "lines_reader", None)
+                text = reader.finish() if reader is not None else _drain(f)
+                if text.strip():
+                    logs.append(f"--- {' '.join(map(str, p.args))} ({name})\n{text}")
+        self.started = []
+        return "\n".join(logs)
+
+
+def _drain(stream, timeout_s: float = 5.0) -> str:
+    """The rest of a dead process's pipe, then closed; a pipe still held open by a
+    process that is not ours is left to a daemon thread after ``timeout_s``."""
+    got: list[str] = []
+    reader = threading.Thread(target=lambda: got.append(stream.read()), daemon=True)
+    reader.start()
+    reader.join(timeout_s)
+    if reader.is_alive():
+        return f"(not read: the pipe was still open after {timeout_s} s)"
+    stream.close()
+    return got[0]
 
 
 def run_to_end(args: list[str], timeout_s: float = 300.0) -> tuple[int, str, list[int]]:
@@ -107,6 +131,7 @@ class Lines:
 
     def __init__(self, stream) -> None:
         self.lines: list[str] = []
+        stream.lines_reader = self  # what it read goes into a failure's report (Procs)
         self._cond = threading.Condition()
         self._thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
         self._thread.start()
@@ -137,6 +162,16 @@ class Lines:
     def finish(self, timeout_s: float = 5.0) -> str:
         self._thread.join(timeout_s)
         return self.text()
+
+
+def wait_until(
+    cond, what: str = "condition", timeout_s: float = 60.0, poll_s: float = 0.01
+) -> None:
+    """Until ``cond()`` holds; fails naming ``what`` after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, f"no {what} within {timeout_s} s"
+        time.sleep(poll_s)
 
 
 def wait_for_emulator(bus, fleet: str = "demo", timeout_s: float = 60.0) -> None:

@@ -19,7 +19,7 @@ import msgpack
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from runtime_procs import synform
+from runtime_procs import WAIT_S, synform, wait_until
 from scenario_text import star_robots
 
 from synform import assembly, wire
@@ -31,7 +31,6 @@ LONG_RUN_S = 11  # about how long this module runs: the longest start first (con
 
 PERIOD_S = 0.1
 SEND_EVERY_S = 0.01
-WAIT_S = 60.0  # deadline of every wait for a condition (and of `synform fault`'s answer)
 PHASE_MSGS = 40  # messages sent before, during and after a fault
 SCENARIO = f"""
 name = "faults"
@@ -98,13 +97,6 @@ class Traffic:
     def received(self, rcv: str) -> set[int]:
         with self._lock:
             return set(self.got[rcv])
-
-
-def wait_until(cond, what: str = "condition") -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not cond():
-        assert time.monotonic() < deadline, f"no {what} within {WAIT_S} s"
-        time.sleep(0.01)
 
 
 def fault(ep: str, *args: str, timeout_s: float = WAIT_S) -> subprocess.CompletedProcess:

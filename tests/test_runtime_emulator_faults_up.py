@@ -13,18 +13,16 @@ from __future__ import annotations
 
 import csv
 import json
-import shlex
-import time
 from pathlib import Path
 
-from runtime_procs import Lines, synform
+from runtime_procs import WAIT_S, Lines, synform, wait_until
 
 from synform import wire
+from synform.runtime.emulator_router import ask_faults
 from synform.runtime.transport import Bus, free_endpoint
 
 LONG_RUN_S = 15  # about how long this module runs: the longest start first (conftest)
 
-WAIT_S = 60.0
 TRIP_SLACK_S = 0.1  # how far trips may differ: a period, well above any seen
 DURATION_S = 10.0  # the window ends at 2 s; the set, the drop and the clear take ms
 SCENARIO = f"""
@@ -48,13 +46,6 @@ leader = "leader"
 rho_m = 1.0
 phi_deg = 30.0
 """
-
-
-def _wait_until(cond, what: str) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not cond():
-        assert time.monotonic() < deadline, f"no {what} within {WAIT_S} s"
-        time.sleep(0.05)
 
 
 def _true_s(bus: Bus) -> float:
@@ -87,13 +78,9 @@ def _partitioned_bounds(out: Path, sender: str, window: tuple[float, float]) -> 
 
 def _fault(bus: Bus, *words: str) -> dict:
     """One fault command, as `synform fault` sends it; the emulator's reply."""
-    replies = bus.get(
-        wire.key_emulator_faults("demo"),
-        WAIT_S,
-        payload=wire.encode_fault_command(shlex.join(words)),
-    )
+    replies = ask_faults(bus, "demo", list(words), WAIT_S)
     assert len(replies) == 1, replies  # one emulator
-    return wire.decode_fault_reply(replies[0][1])
+    return replies[0]
 
 
 def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -> None:
@@ -104,10 +91,10 @@ def test_fault_changes_and_windows_reach_the_run_folder(procs, tmp_path: Path) -
     err = Lines(up.stderr)
     err.wait_for("all processes up", timeout_s=90)
     with Bus.client([ep], timeout_s=WAIT_S) as bus:
-        _wait_until(lambda: _true_s(bus) >= 2.5, "true time past the window")
+        wait_until(lambda: _true_s(bus) >= 2.5, "true time past the window")
         reply = _fault(bus, "set", "leader->f1", "loss=1")
         assert reply["ok"], reply
-        _wait_until(lambda: _loss_drops(bus) > 0, "loss drop")
+        wait_until(lambda: _loss_drops(bus) > 0, "loss drop")
         reply = _fault(bus, "clear")
         assert reply["ok"], reply
     up.stdout.read()

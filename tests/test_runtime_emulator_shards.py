@@ -24,7 +24,7 @@ from scipy import stats as sps
 
 from synform import assembly, wire
 from synform.assembly.shards import ShardError, owned_links, parse_shard, robot_shards
-from synform.runtime.transport import Bus, free_endpoint, free_ports
+from synform.runtime.transport import Bus, free_endpoint, free_endpoints
 from synform.scenario.loading import load_scenario
 from synform.security.credentials import load_overlay, write_secrets
 
@@ -60,7 +60,7 @@ phi_deg = 0.0
 
 
 def _shards(procs, path: Path, secrets: Path | None = None) -> list[str]:
-    eps = [f"tcp/127.0.0.1:{port}" for port in free_ports(2)]  # distinct
+    eps = free_endpoints(2)
     login = [] if secrets is None else ["--secrets", str(secrets)]
     for i, ep in enumerate(eps):
         peers = ["--peer", eps[0]] if i else []  # shard 2 dials shard 1 (docs/network.md)

@@ -14,7 +14,7 @@ from synform.tools.formation_gen import to_toml, tree_scenario
 
 ROBOTS = 20
 RUNS = 2  # the second starts where the first left the machine: leftovers would show
-EXCLUSIVE = True  # 22 interpreters starting fill the machine: no other fleet beside it
+LANES = 2  # 22 interpreters starting fill most of the machine: one other fleet beside it
 DURATION_S = 2.0  # the run itself is not under test: its start and its end are
 UP_S = 180.0  # 22 interpreters starting on a busy 2-core machine, then the run
 

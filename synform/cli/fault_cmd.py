@@ -11,7 +11,6 @@ emulator answered.
 from __future__ import annotations
 
 import json
-import shlex
 from collections.abc import Mapping
 
 import click
@@ -21,6 +20,7 @@ from synform import wire
 from synform.cli.common import EXIT_CONFIG, console, fail
 from synform.cli.runtime_common import EXIT_RUNTIME, connect_option, fleet_option, runtime_errors
 from synform.observe.summary import LINK_COLUMNS
+from synform.runtime.emulator_router import ask_faults
 from synform.runtime.transport import Bus, TransportError, check_endpoint
 
 
@@ -77,13 +77,12 @@ def _send(opts: dict, words: list[str]) -> None:
     except TransportError as exc:
         fail(f"no emulator at {endpoint}: {exc}", EXIT_RUNTIME)
     with bus:
-        replies = bus.get(key, timeout_s, payload=wire.encode_fault_command(shlex.join(words)))
-    if not replies:
+        try:
+            decoded = ask_faults(bus, fleet, words, timeout_s)
+        except wire.WireError as exc:
+            fail(f"{key}: malformed reply ({exc})", EXIT_RUNTIME)
+    if not decoded:
         fail(f"no emulator answered on {key} at {endpoint} within {timeout_s:g} s", EXIT_RUNTIME)
-    try:
-        decoded = [wire.decode_fault_reply(payload) for _, payload in replies]
-    except wire.WireError as exc:
-        fail(f"{key}: malformed reply ({exc})", EXIT_RUNTIME)
     reply = next((r for r in decoded if not r["ok"]), decoded[0])
     if reply["ok"] and reply["command"] == "show":
         reply["links"] = {k: v for r in decoded for k, v in r["links"].items()}

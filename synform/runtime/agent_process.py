@@ -227,7 +227,6 @@ class AgentProcess:
                 pause = min(2 * pause, AHEAD_POLL_MAX_S)
             return pose, 1e3 * (time.monotonic() - q0)
         self.pose_queries += 1
-        q0 = time.monotonic()
         pose = self._fetch_pose()
         return pose, 1e3 * (time.monotonic() - q0)
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shlex
 import threading
 import time
 from dataclasses import dataclass
@@ -42,6 +43,15 @@ from synform.scenario.schema import Scenario
 
 STATS_PERIOD_S = 1.0
 log = logging.getLogger("synform.emulator")
+
+
+def ask_faults(bus: Bus, fleet: str, words: list[str], timeout_s: float) -> list[dict]:
+    """Send one run-time fault command (``synform fault``'s words) to every emulator shard
+    of ``fleet``; their decoded replies, one per shard that answered within ``timeout_s``.
+    Raises :class:`synform.wire.WireError` for a malformed reply."""
+    payload = wire.encode_fault_command(shlex.join(words))
+    replies = bus.get(wire.key_emulator_faults(fleet), timeout_s, payload=payload)
+    return [wire.decode_fault_reply(reply) for _, reply in replies]
 
 
 @dataclass

@@ -96,9 +96,14 @@ def free_ports(n: int, host: str = "127.0.0.1", avoid: Collection[int] = ()) -> 
             sock.close()
 
 
+def free_endpoints(n: int, host: str = "127.0.0.1") -> list[str]:
+    """``n`` ``tcp/`` endpoints on ``host`` with distinct ports, free right now."""
+    return [f"tcp/{host}:{port}" for port in free_ports(n, host)]
+
+
 def free_endpoint(host: str = "127.0.0.1") -> str:
     """A ``tcp/`` endpoint on ``host`` whose port is free right now."""
-    return f"tcp/{host}:{free_ports(1, host)[0]}"
+    return free_endpoints(1, host)[0]
 
 
 class TransportError(RuntimeError):

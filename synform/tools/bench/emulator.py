@@ -41,7 +41,7 @@ from synform import wire
 from synform.runtime.connect import fetch_scenario
 from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import sleep_until, tune_process
-from synform.runtime.transport import Bus, free_ports
+from synform.runtime.transport import Bus, free_endpoints
 from synform.tools.bench.stats import summary_ms
 
 PAYLOAD_BYTES = 200  # about a state message with a short trajectory
@@ -109,7 +109,7 @@ def scheduler_run(rate_hz: float, duration_s: float, delay_s: float) -> dict:
 
 def _start_shards(path: Path, shards: int, log: IO[str]) -> tuple[list[str], list]:
     """The emulator (or a mesh of ``shards``) on loopback: endpoints and processes."""
-    eps = [f"tcp/127.0.0.1:{port}" for port in free_ports(shards)]  # distinct
+    eps = free_endpoints(shards)
     procs = []
     for i, ep in enumerate(eps, start=1):
         cmd = [sys.executable, "-m", "synform", "emulator", "--scenario", str(path), "--listen", ep]
