@@ -3,7 +3,11 @@ entities with the run's own numbers (the world's run folder is the reference).
 
 Tolerances, and why. The monitor stamps telemetry with the true time it arrived (the
 world's true time of the tick is when its command arrived): they differ by the report's
-trip, milliseconds, so 0.2 s (two periods) only guards against a wrong clock. Values are
+trip and by how late the monitor got to it, milliseconds, but under the suite's load now
+and then more than two periods (a 0.2 s bound on every sample failed once in five runs).
+No distribution bounds a process's scheduling, and the check only guards against a wrong
+clock (its own monotonic time, the wall clock: seconds off), so their median difference
+must be within 0.2 s (two periods). Values are
 matched on each robot's own clock, which travels in the payload: exactly. The world's
 poses are published between its sample grid's points, so they are compared with the pose
 the world held then, rebuilt exactly from the ticks (each command's true time, the pose
@@ -111,7 +115,8 @@ def test_series_match_the_ticks_on_each_robots_own_clock(run) -> None:
         got = _on_local_clock(v, rid, rows, "Scalars:scalars")
         assert [g[0] for g in got] == [float(r["v_cmd"]) for r in rows]
         t_true = _on_local_clock(v, rid, rows, "true_time")
-        assert np.allclose(t_true, [float(r["t_true_s"]) for r in rows], atol=0.2)
+        late_s = np.asarray(t_true) - [float(r["t_true_s"]) for r in rows]
+        assert abs(np.median(late_s)) < 0.2, (rid, late_s)
         w = cols[f"/series/w_radps/{rid}"]
         got = _on_local_clock(w, rid, rows, "Scalars:scalars")
         assert [g[0] for g in got] == [float(r["w_cmd"]) for r in rows]

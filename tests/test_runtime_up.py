@@ -70,6 +70,15 @@ def on_time(metrics: dict) -> bool:
     )
 
 
+def _timing(metrics: dict) -> dict:
+    """What :func:`on_time` reads, per robot: a failure's message."""
+    return {
+        rid: (m["deadline_misses"], m["counters"].get("pose_timeouts"),
+              m.get("phase_error_ms_p90_after_10s"))
+        for rid, m in metrics["robots"].items()
+    }  # fmt: skip
+
+
 @pytest.mark.parametrize("emulators", [1, 2])
 def test_paper_4_3_through_up_settles_and_agrees_with_sim(
     procs, tmp_path: Path, emulators: int
@@ -108,7 +117,7 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(
         assert m["sync_time_s"] is not None and r["sync_time_s"] is not None
         if on_time(got):
             assert m["steady_rms_m"] == pytest.approx(r["steady_rms_m"], abs=0.02), rid
-        assert m["steady_rms_m"] < scn.settle_threshold_m
+        assert m["steady_rms_m"] < scn.settle_threshold_m, (rid, _timing(got))
     w_up, w_sim = read_world(out), read_world(tmp_path / "sim")
     for c in ("leader_x", "leader_y"):
         assert w_up[c][-1] == pytest.approx(w_sim[c][-1], abs=0.05)
