@@ -148,8 +148,10 @@ class WorldProcess:
         }
         # Droppable: sent from the command callback, which must never block on a congested
         # router (the agent then waits out its pose timeout, a counted ``pose_timeouts``).
+        # Batched, not express: it is for the robot's next instant, a period away.
         self._next_pubs = {
-            rid: bus.publisher(wire.key_pose_next(fleet, rid), droppable=True) for rid in scn.robots
+            rid: bus.publisher(wire.key_pose_next(fleet, rid), express=False, droppable=True)
+            for rid in scn.robots
         }
         bus.holding_queryable(wire.key_pose(fleet, "*"), self._on_pose_query)
         bus.subscribe(wire.key_cmd(fleet, "*"), self._on_cmd)
