@@ -247,10 +247,11 @@ class Publisher:
 
     def put_unless_closed(self, payload: bytes) -> bool:
         """:meth:`put` from a callback that may still run while the session closes: False
-        (nothing sent) once the publisher is undeclared."""
+        (nothing sent) once the publisher is undeclared, or while it is being undeclared
+        (RuntimeError "Already mutably borrowed": :meth:`Bus.close` holds it)."""
         try:
             self._pub.put(payload)
-        except zenoh.ZError:
+        except (zenoh.ZError, RuntimeError):
             return False
         return True
 
