@@ -32,6 +32,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 
 CLIENT_OPEN_TIMEOUT_MS = 2000
+UNDECLARE_RETRY_S = 0.001  # a subscription's running callback returns within microseconds
 Callback = Callable[[str, bytes], None]
 Refused = Callable[[str], str | None]  # endpoint -> why its router refused us, or None
 QueryHandler = Callable[[str, str], list[tuple[str, bytes]]]  # (key, parameters) -> replies
@@ -264,11 +265,20 @@ class Subscription:
         self._sub = sub
 
     def undeclare(self) -> None:
-        """Stop receiving (not from inside this subscription's own callback)."""
-        if self._sub in self._bus._declared:
-            self._bus._declared.remove(self._sub)
-            with contextlib.suppress(zenoh.ZError):
+        """Stop receiving (not from inside this subscription's own callback: it waits for a
+        running callback to return)."""
+        if self._sub not in self._bus._declared:
+            return
+        while True:
+            try:
                 self._sub.undeclare()
+            except zenoh.ZError:
+                break  # gone with a broken session: nothing left to undeclare
+            except RuntimeError:  # "Already borrowed": its callback runs right now
+                time.sleep(UNDECLARE_RETRY_S)
+                continue
+            break
+        self._bus._declared.remove(self._sub)
 
 
 class Inbox:
