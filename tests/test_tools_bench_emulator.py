@@ -9,6 +9,9 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.realtime  # real emulator routers, and what arrives within a window
+LIGHT = True  # a router or two and the benchmark's own process, no fleet: no lane (conftest)
+
 
 @pytest.mark.parametrize("shards", [1, 2])
 def test_bench_emulator_writes_json(tmp_path: Path, shards: int) -> None:
