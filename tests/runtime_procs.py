@@ -165,7 +165,7 @@ class Lines:
 
 
 def wait_until(
-    cond, what: str = "condition", timeout_s: float = 60.0, poll_s: float = 0.01
+    cond, what: str = "condition", timeout_s: float = WAIT_S, poll_s: float = 0.01
 ) -> None:
     """Until ``cond()`` holds; fails naming ``what`` after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
@@ -174,7 +174,7 @@ def wait_until(
         time.sleep(poll_s)
 
 
-def wait_for_emulator(bus, fleet: str = "demo", timeout_s: float = 60.0) -> None:
+def wait_for_emulator(bus, fleet: str = "demo", timeout_s: float = WAIT_S) -> None:
     """Until the emulator answers a query on its stats key.
 
     Also a barrier for this session's declarations: they travel on the same link as the
@@ -183,6 +183,6 @@ def wait_for_emulator(bus, fleet: str = "demo", timeout_s: float = 60.0) -> None
     """
     from synform import wire
 
-    deadline = time.monotonic() + timeout_s
-    while not bus.get(wire.key_emulator_stats(fleet), 1.0):
-        assert time.monotonic() < deadline, f"no emulator answered within {timeout_s} s"
+    # each query waits up to 1 s for an answer itself: no pause between them
+    wait_until(lambda: bus.get(wire.key_emulator_stats(fleet), 1.0), "emulator answer",
+               timeout_s, poll_s=0.0)  # fmt: skip

@@ -19,7 +19,7 @@ import msgpack
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from runtime_procs import WAIT_S, synform, wait_until
+from runtime_procs import WAIT_S, synform, wait_for_emulator, wait_until
 from scenario_text import star_robots
 
 from synform import assembly, wire
@@ -115,7 +115,7 @@ def emulator(procs, tmp_path: Path):
     ep = free_endpoint()
     em = procs.start(synform("emulator", "--scenario", str(path), "--listen", ep))
     with Bus.client([ep], timeout_s=WAIT_S) as bus:  # up once it answers its stats key
-        wait_until(lambda: bus.get(wire.key_emulator_stats("demo"), 1.0), "emulator answer")
+        wait_for_emulator(bus)
     yield ep
     if em.poll() is None:
         em.terminate()

@@ -63,15 +63,14 @@ def on_time(metrics: dict) -> bool:
     usual 3-5 ms) is off its slot by v times the slip while it lasts. A run with either is
     held to the settle threshold alone."""
     return all(
-        m["deadline_misses"] == 0
-        and not m["counters"].get("pose_timeouts")
-        and (m.get("phase_error_ms_p90_after_10s") or 0.0) <= PHASE_KEPT_MS
-        for m in metrics["robots"].values()
+        misses == 0 and not pose_timeouts and (phase_p90_ms or 0.0) <= PHASE_KEPT_MS
+        for misses, pose_timeouts, phase_p90_ms in _timing(metrics).values()
     )
 
 
 def _timing(metrics: dict) -> dict:
-    """What :func:`on_time` reads, per robot: a failure's message."""
+    """Per robot: (deadline misses, pose timeouts, phase error p90 in ms once settled), what
+    :func:`on_time` judges (and a failure's message)."""
     return {
         rid: (m["deadline_misses"], m["counters"].get("pose_timeouts"),
               m.get("phase_error_ms_p90_after_10s"))

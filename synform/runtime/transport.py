@@ -272,11 +272,11 @@ class Subscription:
         while True:
             try:
                 self._sub.undeclare()
-            except zenoh.ZError:
-                break  # gone with a broken session: nothing left to undeclare
             except RuntimeError:  # "Already borrowed": its callback runs right now
                 time.sleep(UNDECLARE_RETRY_S)
                 continue
+            except zenoh.ZError:
+                pass  # gone with a broken session: nothing left to undeclare
             break
         self._bus._declared.remove(self._sub)
 
