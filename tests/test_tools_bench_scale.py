@@ -10,6 +10,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from synform.scenario.loading import scenario_from_dict
@@ -76,7 +77,14 @@ def test_bench_scale_writes_json(procs, tmp_path: Path) -> None:
     assert got["pose_queries"] >= 3
     assert 0.0 <= got["deadline_miss_rate"] <= 1.0
     assert isinstance(got["formation_held"], bool) and got["jitter_ms_p99"] is not None
-    assert got["usage"]["agent_rss_mb"]["max"] > 0 and got["emulator_msgs_per_s"] > 0
+    usage = got["usage"]
+    assert usage["agent_rss_mb"]["max"] > 0 and got["emulator_msgs_per_s"] > 0
+    assert set(usage["agents_each"]) == {"leader", "f1", "f2"}
+    tick = usage["agent_tick_cpu_ms"]  # an agent's CPU per 100 ms period, from its % of a core
+    assert tick["median"] == pytest.approx(
+        float(np.median([a["cpu_pct"] for a in usage["agents_each"].values()]))
+    )
+    assert usage["world_cpu_pct_per_robot"] == pytest.approx(usage["world"]["cpu_pct"] / 3)
     stops = got["stop_s"]  # SIGTERM to exit per role; the world ended the run by itself
     assert set(stops) == {"agent", "emulator"} and stops["agent"]["n"] == 3
     assert 0 < stops["agent"]["p50_s"] <= stops["agent"]["max_s"]

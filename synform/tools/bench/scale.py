@@ -107,8 +107,9 @@ def _snapshot(pids: dict[str, int]) -> tuple[float, tuple[float, float], dict[st
     return t, busy, {n: s for n, p in pids.items() if (s := _proc_sample(p)) is not None}
 
 
-def _usage(first: tuple, last: tuple, agents: list[str]) -> dict:
-    """CPU % and memory per process between two snapshots."""
+def _usage(first: tuple, last: tuple, agents: list[str], period_s: float) -> dict:
+    """CPU % and memory per process between two snapshots; an agent's CPU also per tick
+    (one sampling period), the world's and the emulator's also per robot."""
     (t0, m0, s0), (t1, m1, s1) = first, last
     span_s = t1 - t0
     per = {}
@@ -122,11 +123,14 @@ def _usage(first: tuple, last: tuple, agents: list[str]) -> dict:
             }
     ag = [per[a] for a in agents if a in per]
 
-    def stats(key: str) -> dict[str, float | None]:
-        v = np.array([p[key] for p in ag])
+    def stats(key: str, scale: float = 1.0) -> dict[str, float | None]:
+        v = scale * np.array([p[key] for p in ag])
         if v.size == 0:
-            return {"mean": None, "max": None}
-        return {"mean": float(v.mean()), "max": float(v.max())}
+            return {"median": None, "mean": None, "max": None}
+        return {"median": float(np.median(v)), "mean": float(v.mean()), "max": float(v.max())}
+
+    def per_robot(name: str) -> float | None:
+        return per[name]["cpu_pct"] / len(agents) if name in per and agents else None
 
     busy = m1[0] - m0[0]
     total = m1[1] - m0[1]
@@ -134,11 +138,15 @@ def _usage(first: tuple, last: tuple, agents: list[str]) -> dict:
     return {
         "window_s": span_s,
         "agent_cpu_pct": stats("cpu_pct"),
+        "agent_tick_cpu_ms": stats("cpu_pct", 10.0 * period_s),  # % of a core × δ
         "agent_rss_mb": stats("rss_mb"),
         "agent_pss_mb": stats("pss_mb"),
         "agents_cpu_pct_total": float(sum(p["cpu_pct"] for p in ag)),
         "world": per.get("world"),
         "emulator": per.get("emulator"),
+        "world_cpu_pct_per_robot": per_robot("world"),
+        "emulator_cpu_pct_per_robot": per_robot("emulator"),
+        "agents_each": {a: per[a] for a in agents if a in per},
         "up": per.get("up"),
         "total_pss_mb": float(sum(p["pss_mb"] for p in per.values())),
         # Machine-wide, including whatever else ran beside the bench.
@@ -281,6 +289,6 @@ def run(
         "up_stderr_tail": tail if rc != 0 else [],
         "solver": backend,
         "solver_prebuild_s": prebuild_s,
-        "usage": _usage(first, last, agents) if first and last else None,
+        "usage": _usage(first, last, agents, scn.period_s) if first and last else None,
         "machine_load_before": [float(v) for v in load],
     }
