@@ -157,7 +157,10 @@ class UnifiedAgent:
         return TickResult(self.velocity, msg, action, error, estimate, solve_ms, dropped)
 
     def _objects(self, pose, sensed):
-        """The controller's view of what the range sensor sees (``avoidance``)."""
+        """The controller's view of what the range sensor sees (``avoidance``); None when
+        it sees nothing, which the controller holds ready (most instants of most robots)."""
+        if not sensed:
+            return None
         p = self.spec.mpc
         return object_params(pose, sensed, self.spec.radius_m, p.safety_margin_m, p.avoid_slots)
 

@@ -40,6 +40,7 @@ class SkewedClock:
     _mono: list[float] = field(init=False, repr=False)
     _rate: list[float] = field(init=False, repr=False)
     _step: list[float] = field(init=False, repr=False)
+    _mono_starts: list[float] = field(init=False, repr=False)  # mono at each segment start
 
     def __post_init__(self) -> None:
         events = sorted(self.events, key=lambda e: e.at_s)
@@ -55,6 +56,8 @@ class SkewedClock:
         object.__setattr__(self, "_mono", mono)
         object.__setattr__(self, "_rate", rate)
         object.__setattr__(self, "_step", step)
+        # Segment i spans mono readings [mono_i, mono_{i+1}); segment 0 is anchored at T=0.
+        object.__setattr__(self, "_mono_starts", [0.0, *mono[1:]])
 
     @staticmethod
     def _mono_in_segment(
@@ -77,9 +80,7 @@ class SkewedClock:
 
     def true_at_mono(self, mono_s: float) -> float:
         """Inverse of :meth:`mono` (monotonic, so unique)."""
-        # Segment i spans mono readings [mono_i, mono_{i+1}); segment 0 is anchored at T=0.
-        starts = [self._mono_in_segment(self._t, self._mono, self._rate, 0, 0.0), *self._mono[1:]]
-        i = max(0, bisect.bisect_right(starts, mono_s) - 1)
+        i = max(0, bisect.bisect_right(self._mono_starts, mono_s) - 1)
         if i == 0:
             return mono_s / self._rate[0]
         return self._t[i] + (mono_s - self._mono[i]) / self._rate[i]

@@ -23,9 +23,13 @@ class _Endpoint:
 
     def __init__(self) -> None:
         self.sent: list[bytes] = []
+        self.subscribed = True
 
     def put(self, payload: bytes) -> None:
         self.sent.append(payload)
+
+    def has_subscribers(self) -> bool:
+        return self.subscribed
 
     def get(self, parameters: str = "") -> list[tuple[str, bytes]]:
         return []
@@ -70,6 +74,20 @@ def test_the_first_instant_controls_from_the_velocity_the_pose_carries(
     (payload,) = bus.endpoints[wire.key_cmd(TRIO.fleet, "leader")].sent
     v = wire.decode_cmd(payload).v_mps
     assert v_lo - 1e-9 <= v <= v_hi + 1e-9
+
+
+@pytest.mark.parametrize("subscribed", [True, False])
+def test_the_trajectory_goes_out_only_while_anyone_subscribes_it(subscribed: bool) -> None:
+    """A leaf follower's trajectory (no link carries it, no monitor watches) is not sent;
+    its command is, either way."""
+    proc, bus = _agent("f1")
+    tx = bus.endpoints[wire.key_tx(TRIO.fleet, "f1")]
+    tx.subscribed = subscribed
+    proc._t0 = time.monotonic()
+    proc._ahead = (0, PoseMsg("f1", -1.0, 0.0, 0.0, 0.0, step=0))
+    proc._tick(0, 0.0, 0.0, 0.1)
+    assert len(tx.sent) == (1 if subscribed else 0)
+    assert len(bus.endpoints[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1
 
 
 def test_a_fresh_run_starts_every_agent_with_the_run() -> None:

@@ -22,7 +22,6 @@ import sys
 import threading
 from pathlib import Path
 
-import msgpack
 import pytest
 from conformance.monitor import Monitor
 from conformance.wire_min import key, pack, session, unpack
@@ -120,7 +119,6 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
             assert world.wait(timeout=240) == 0, world_log.text()
         except subprocess.TimeoutExpired:
             raise AssertionError(f"the world did not end:\n{world_log.text()}") from None
-        stats = [r.ok for r in s.get(key(served["fleet"], "emulator/stats"), timeout=5.0) if r.ok]
     finally:
         stop.set()
         bad.join(10)
@@ -148,9 +146,6 @@ def test_a_stand_in_agent_and_monitor_join_a_real_fleet(procs, tmp_path: Path) -
     assert m["runtime"]["f1"]["ticks_without_report"] == 0
     # The root's delay_mode is the served one.
     assert m["robots"]["leader"]["delay_mode"] == served["robots"]["leader"]["delay_mode"]
-    # A leaf's tx (the stand-in's) is no unknown sender.
-    em = msgpack.unpackb(stats[0].payload.to_bytes(), raw=False)
-    assert em["unknown_sender"] == 0
     # Misbehaviour counted and named once.
     f3 = m["runtime"]["f3"]
     assert f3["commands_before_start"] == 1

@@ -1,5 +1,5 @@
 """The emulator router as a real process: relays every link byte for byte, never decodes,
-serves the scenario, and stops cleanly."""
+subscribes only the senders of its links, serves the scenario, and stops cleanly."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from runtime_procs import synform
+from runtime_procs import synform, wait_until
 
 from synform import wire
 from synform.messages import StateMsg
@@ -65,8 +65,13 @@ def test_emulator_relays_links_byte_for_byte(procs, tmp_path: Path) -> None:
         got, cond = _collect(bus, "synform/demo/rx/**")
         tx_leader = bus.publisher(wire.key_tx("demo", "leader"))
         tx_f1 = bus.publisher(wire.key_tx("demo", "f1"))
+        tx_f2 = bus.publisher(wire.key_tx("demo", "f2"))  # a leaf: no link carries it
         tx_ghost = bus.publisher(wire.key_tx("demo", "ghost"))
         time.sleep(0.3)  # let the subscriptions reach the router
+        wait_until(lambda: tx_leader.has_subscribers() and tx_f1.has_subscribers(), "tx subs")
+        # Declared by the router in the same round: nobody subscribes a leaf's or a stranger's.
+        assert not tx_f2.has_subscribers() and not tx_ghost.has_subscribers()
+        tx_f2.put(b"from a leaf")
         state = wire.encode_state(StateMsg("leader", 1, 0, 0.0, 0.1, np.zeros((3, 5))))
         garbage = [os.urandom(n) for n in (1, 17, 300)] + [b"\xc1" * 10, state]
         for p in garbage:

@@ -24,6 +24,8 @@ the previous instant -> ``UnifiedAgent.tick`` -> command to the world, predicted
 to ``tx/<self>``, telemetry. The command says how far away the next instant is
 (``next_in_s``), and the world answers with the pose there (``world/pose_next/<self>``), so
 the next instant finds its pose waiting (a late one is awaited up to the pose timeout);
+the predicted trajectory is sent only while anyone subscribes it (a leaf follower's is
+carried by no link);
 only an instant whose pose nobody asked for (the first one, one after a skipped instant
 or a missing pose) queries the world (``pose_queries``). Zenoh callbacks only validate and
 enqueue; what an instant does -- with or without a pose, the blind-tick budget and the safe
@@ -327,7 +329,9 @@ class AgentProcess:
             it = self.loop.instant(step, local_s, xyt, pose.sensed, pose.velocity)
         if it.command is not None:
             self._command(step, *it.command, next_s)
-        if it.message is not None:
+        # Only while anyone subscribes it: a leaf follower's, which no link carries, is
+        # not even encoded unless a monitor watches it.
+        if it.message is not None and self._tx.has_subscribers():
             self._tx.put(wire.encode_state(it.message))
         self._report(it, jitter_s, woke_s, rtt_ms if pose is not None else None)
 

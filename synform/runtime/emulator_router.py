@@ -1,10 +1,11 @@
 """The network emulator process: the fleet's Zenoh router, delaying every formation link.
 
 It listens on the fleet's endpoint (every other process connects to it), subscribes
-``tx/**`` and, for each link ``sender -> receiver`` of the formation tree, hands every
-payload to that link's pure model (``network_emulator.link_models.Link``, shared with the
-sim shell) and publishes what the model returns on ``rx/<receiver>/<sender>`` at the
-returned delivery times (``network_emulator.scheduler``). Payloads are relayed byte for
+``tx/<sender>`` of every sender with a link (a leaf follower's ``tx`` then reaches nobody,
+and its agent does not send it) and, for each link ``sender -> receiver`` of the formation
+tree, hands every payload to that link's pure model (``network_emulator.link_models.Link``,
+shared with the sim shell) and publishes what the model returns on ``rx/<receiver>/<sender>``
+at the returned delivery times (``network_emulator.scheduler``). Payloads are relayed byte for
 byte and never decoded, so no payload can crash it. It also serves the scenario on
 ``scenario``, publishes per-link stats and delivery precision on ``emulator/stats`` every
 second (and answers a query there with the current ones), and serves run-time fault
@@ -85,13 +86,10 @@ class EmulatorRouter:
         owned = owned_links(scn, *shard)
         self.faults = FaultControl(links, scn, owned)
         self.fault_commands = {"applied": 0, "refused": 0}
-        # Every robot of the scenario has an entry: a leaf's tx goes nowhere, but is no
-        # unknown sender.
-        self._routes: dict[str, list[_Route]] = {rid: [] for rid in scn.robots}
+        self._routes: dict[str, list[_Route]] = {}
         for s, r in owned:
             route = _Route(links[s, r], bus.publisher(wire.key_rx(fleet, r, s)))
-            self._routes[s].append(route)
-        self.unknown_sender = 0  # tx from a robot the scenario does not have
+            self._routes.setdefault(s, []).append(route)
         # No spinning before each delivery: with N robots there are ~10·N delivery instants
         # a second, and 200 µs of yielding before each would cost a fifth of a core at N=100.
         self.scheduler = DeliveryScheduler(self._deliver, spin_s=0.0)
@@ -103,14 +101,10 @@ class EmulatorRouter:
         bus.queryable(wire.key_scenario(fleet), self._on_scenario_query)
         bus.responder(wire.key_emulator_stats(fleet), lambda _: self._stats_payload())
         bus.responder(wire.key_emulator_faults(fleet), self._on_fault_command)
-        if shard[1] == 1:
-            bus.subscribe(wire.key_tx(fleet, "**"), self._on_tx)
-        else:
-            # A shard subscribes only the senders of its own links: across the mesh a tx
-            # travels to the shards that delay it and nowhere else (unknown senders are
-            # then never seen, so never counted).
-            for sender in sorted({s for s, _ in owned}):
-                bus.subscribe(wire.key_tx(fleet, sender), self._on_tx)
+        # Only the senders of its own links: a tx travels to the emulators that delay it
+        # and nowhere else (across a mesh, to the shards that own its links).
+        for sender in sorted(self._routes):
+            bus.subscribe(wire.key_tx(fleet, sender), self._on_tx)
         self._started = False
         # Only the start needs the world's pose publications: undeclared once started.
         self._pose_sub = bus.subscribe(
@@ -137,13 +131,7 @@ class EmulatorRouter:
 
     def _on_tx(self, key: str, payload: bytes) -> None:
         sent_s = self._now_s()
-        routes = self._routes.get(key.removeprefix(f"{wire.key_prefix(self.scn.fleet)}/tx/"))
-        if routes is None:
-            self.unknown_sender += 1
-            if self.unknown_sender == 1 or self.unknown_sender % 1000 == 0:
-                log.warning("tx from an unknown sender on %s (%d so far)", key, self.unknown_sender)
-            return
-        for route in routes:
+        for route in self._routes.get(wire.key_last(key), ()):
             self._transmit(route, sent_s, payload)
 
     def _transmit(self, route: _Route, sent_s: float, payload: bytes) -> None:
@@ -204,7 +192,8 @@ class EmulatorRouter:
             "t_s": t_s,
             "links": links,
             "relay": {r.link.name: {"relayed": r.relayed, "refused": r.refused} for r in routes},
-            "unknown_sender": self.unknown_sender,
+            # Schema 1 requires it; a tx of a sender it has no link of never reaches it.
+            "unknown_sender": 0,
             "pending": self.scheduler.pending,
             "lateness_ms": self.scheduler.lateness.summary_ms(),
             "fault_commands": dict(self.fault_commands),

@@ -246,6 +246,11 @@ class Publisher:
     def put(self, payload: bytes) -> None:
         self._pub.put(payload)
 
+    def has_subscribers(self) -> bool:
+        """Whether a subscriber of its key is known (Zenoh's matching status, kept by the
+        session: no round trip). A put while there is none is dropped by Zenoh anyway."""
+        return bool(self._pub.matching_status.matching)
+
     def put_unless_closed(self, payload: bytes) -> bool:
         """:meth:`put` from a callback that may still run while the session closes: False
         (nothing sent) once the publisher is undeclared, or while it is being undeclared
