@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from synform.scenario.loading import scenario_from_dict
+from synform.tools.bench import scale as bench_scale
 from synform.tools.bench.scale import summarize_run
 from synform.tools.formation_gen import slots, to_toml, tree_scenario
 
@@ -139,3 +140,29 @@ def test_a_fleet_whose_agents_were_silent_has_not_held_even_if_every_robot_settl
     assert summarize_run(metrics, 2)["formation_held"] is True
     metrics["links"] = {"leader->f1": {"delivered": 89}}  # a fleet still starting, say
     assert summarize_run(metrics, 2)["formation_held"] is False
+
+
+def test_repeated_runs_count_what_held_and_keep_the_worst(monkeypatch) -> None:
+    """``--runs``: every run kept; held counted; the worst rates and the fewest links."""
+    results = iter([
+        {"formation_held": True, "deadline_miss_rate": 0.0, "pose_timeout_rate": 0.01,
+         "link_delivery_rate": 0.99, "usage": {"agent_tick_cpu_ms": {"median": 1.4}}},
+        {"formation_held": False, "deadline_miss_rate": 0.02, "pose_timeout_rate": None,
+         "link_delivery_rate": 0.5, "usage": None},
+    ])  # fmt: skip
+    calls = []
+
+    def fake_run(n_agents: int, progress, **kwargs) -> dict:
+        calls.append((n_agents, kwargs))
+        progress("running")
+        return next(results)
+
+    monkeypatch.setattr(bench_scale, "run", fake_run)
+    said: list[str] = []
+    got = bench_scale.run_repeated(2, 7, said.append, duration_s=5.0)
+    assert calls == [(7, {"duration_s": 5.0})] * 2
+    assert said == ["run 1/2: running", "run 2/2: running"]
+    assert got["held_runs"] == 1 and got["runs_n"] == 2 and len(got["runs"]) == 2
+    assert got["deadline_miss_rate_max"] == 0.02 and got["pose_timeout_rate_max"] == 0.01
+    assert got["link_delivery_rate_min"] == 0.5
+    assert got["agent_tick_cpu_ms_median"] == [1.4, None]

@@ -147,15 +147,32 @@ def emulator(
 @click.option(
     "--branching", type=click.IntRange(1, 32), default=2, show_default=True, help="Tree fan-out."
 )
+@click.option(
+    "--runs",
+    "n_runs",
+    type=click.IntRange(1, 100),
+    default=1,
+    show_default=True,
+    help="Runs back to back (the JSON then holds every run, and how many held).",
+)
 @json_option
-def scale(n_agents: int, duration_s: float, branching: int, json_path: Path | None) -> None:
+def scale(
+    n_agents: int, duration_s: float, branching: int, n_runs: int, json_path: Path | None
+) -> None:
     """N robots of a generated tree formation through `synform up`: deadline misses, jitter,
     CPU and memory per process, emulator messages/s, whether the formation held."""
     with console.status("scale") as status:
+
+        def say(what: str) -> None:
+            status.update(f"scale: {what}")
+
         try:
-            result = bench_scale.run(
-                n_agents, duration_s, branching, progress=lambda s: status.update(f"scale: {s}")
-            )
+            if n_runs == 1:
+                result = bench_scale.run(n_agents, duration_s, branching, progress=say)
+            else:
+                result = bench_scale.run_repeated(
+                    n_runs, n_agents, say, duration_s=duration_s, branching=branching
+                )
         except RuntimeError as exc:
             fail(str(exc), EXIT_RUNTIME)
     _emit(result, json_path)

@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -291,4 +292,37 @@ def run(
         "solver_prebuild_s": prebuild_s,
         "usage": _usage(first, last, agents, scn.period_s) if first and last else None,
         "machine_load_before": [float(v) for v in load],
+    }
+
+
+def run_repeated(
+    n_runs: int, n_agents: int, progress: Callable[[str], None] | None = None, **kwargs: Any
+) -> dict:
+    """:func:`run` ``n_runs`` times back to back: every run's result under ``runs``, and
+    ``held_runs`` (how many held), the worst miss and timeout rates, the fewest links
+    carried and the median agent's CPU per tick of each run."""
+    say = progress or (lambda _: None)
+    runs = []
+    for i in range(n_runs):
+        runs.append(run(n_agents, progress=lambda s, i=i: say(f"run {i + 1}/{n_runs}: {s}"),
+                        **kwargs))  # fmt: skip
+
+    def each(key: str) -> list:
+        return [r.get(key) for r in runs]
+
+    def worst(key: str, pick: Callable[[list], Any]) -> Any:
+        vals = [v for v in each(key) if v is not None]
+        return pick(vals) if vals else None
+
+    return {
+        "agents": n_agents,
+        "runs_n": n_runs,
+        "held_runs": sum(bool(r["formation_held"]) for r in runs),
+        "deadline_miss_rate_max": worst("deadline_miss_rate", max),
+        "pose_timeout_rate_max": worst("pose_timeout_rate", max),
+        "link_delivery_rate_min": worst("link_delivery_rate", min),
+        "agent_tick_cpu_ms_median": [
+            (r["usage"] or {}).get("agent_tick_cpu_ms", {}).get("median") for r in runs
+        ],
+        "runs": runs,
     }
