@@ -41,3 +41,14 @@ def test_bench_sim_writes_json(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     out = json.loads((tmp_path / "s.json").read_text())
     assert out["virtual_s"] == 2.0 and out["speedup_best"] > 0
+
+
+def test_bench_tick_times_a_follower_that_controls(tmp_path: Path) -> None:
+    """The follower's instants run on its leader's fresh trajectories, each one timed."""
+    res = bench("tick", "--ticks", "70", "--evict-mb", "1", "--json", str(tmp_path / "t.json"))
+    assert res.returncode == 0, res.stderr
+    out = json.loads((tmp_path / "t.json").read_text())
+    assert out["follower_statuses"] == {"fresh": 20}  # 70 instants less the 50 not timed
+    assert out["follower_counters"]["received"] == 69  # every trajectory but the last one
+    tick = out["follower_tick_cpu_ms"]
+    assert 0 < tick["median"] <= tick["p90"] <= tick["max"]

@@ -15,6 +15,7 @@ from synform.tools.bench import emulator as bench_emulator
 from synform.tools.bench import mpc as bench_mpc
 from synform.tools.bench import scale as bench_scale
 from synform.tools.bench import sim_speed, soak
+from synform.tools.bench import tick as bench_tick
 
 json_option = file_option(
     "--json",
@@ -175,6 +176,31 @@ def scale(
                 )
         except RuntimeError as exc:
             fail(str(exc), EXIT_RUNTIME)
+    _emit(result, json_path)
+
+
+@bench.command("tick")
+@click.option(
+    "--ticks",
+    type=click.IntRange(bench_tick.WARMUP_TICKS + 10, 100_000),
+    default=600,
+    show_default=True,
+    help="Instants to run (the first 50 are not timed).",
+)
+@click.option(
+    "--evict-mb",
+    type=click.FloatRange(0.0, 4096.0),
+    default=64.0,
+    show_default=True,
+    help="Megabytes written over before each timed instant, as other processes would "
+    "between two (0: a warm loop).",
+)
+@json_option
+def tick(ticks: int, evict_mb: float, json_path: Path | None) -> None:
+    """One follower's instant in the agent process shell, without a router: its CPU per
+    tick and per received trajectory, cold (caches evicted) or warm."""
+    with console.status("tick"):
+        result = bench_tick.run(ticks, evict_mb)
     _emit(result, json_path)
 
 
