@@ -90,6 +90,24 @@ def test_the_trajectory_goes_out_only_while_anyone_subscribes_it(subscribed: boo
     assert len(bus.endpoints[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1
 
 
+@pytest.mark.parametrize(
+    ("t_s", "velocity", "queries"),
+    [(0.0004, (0.0, 0.0), 0), (0.0004, (0.3, 0.0), 1), (0.0004, None, 1), (25.03, (0.0, 0.0), 1)],
+)
+def test_a_fresh_runs_first_instant_uses_the_pose_that_started_the_agent(
+    t_s: float, velocity: tuple[float, float] | None, queries: int
+) -> None:
+    """A pose of the run's first period with its robot at rest is where the robot still is
+    at the first instant: no query. A moving robot, a pose without a velocity or a later
+    pose (a restart) is queried for."""
+    proc, bus = _agent("f1")
+    proc._start(time.monotonic(), PoseMsg("f1", -1.0, 0.0, 0.0, t_s, velocity=velocity))
+    proc._tick(0, 0.0, 0.0, 0.1)
+    assert proc.pose_queries == queries
+    # The stand-in's query answers nothing: only a seeded instant has a pose to command from.
+    assert len(bus.endpoints[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1 - queries
+
+
 def test_a_fresh_run_starts_every_agent_with_the_run() -> None:
     """The world's T = 0 round (its ``t``: the world's wake-up lateness) places T = 0 at the
     pose's arrival minus ``t``, and the first instant where the wall clock first reaches a

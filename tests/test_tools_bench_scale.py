@@ -74,8 +74,7 @@ def test_bench_scale_writes_json(procs, tmp_path: Path) -> None:
     got = json.loads(out.read_text())
     assert got["agents"] == 3 and got["agents_reporting"] == 3
     assert got["up_exit_code"] == 0 and got["up_stderr_tail"] == []
-    assert 0.0 <= got["pose_query_rate"] <= 1.0  # the first instant of each agent at least
-    assert got["pose_queries"] >= 3
+    assert 0.0 <= got["pose_query_rate"] <= 1.0
     assert 0.0 <= got["deadline_miss_rate"] <= 1.0
     assert isinstance(got["formation_held"], bool) and got["jitter_ms_p99"] is not None
     usage = got["usage"]

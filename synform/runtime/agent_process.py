@@ -23,16 +23,17 @@ the loop controls from after a restart or a blind spell) -> the messages that ar
 the previous instant -> ``UnifiedAgent.tick`` -> command to the world, predicted trajectory
 to ``tx/<self>``, telemetry. The command says how far away the next instant is
 (``next_in_s``), and the world answers with the pose there (``world/pose_next/<self>``), so
-the next instant finds its pose waiting (a late one is awaited up to the pose timeout);
-the predicted trajectory is sent only while anyone subscribes it (a leaf follower's is
-carried by no link);
-only an instant whose pose nobody asked for (the first one, one after a skipped instant
-or a missing pose) queries the world (``pose_queries``). Zenoh callbacks only validate and
-enqueue; what an instant does -- with or without a pose, the blind-tick budget and the safe
-stop, the bounded inbox, live clock faults (``control/clock/<self>``, from ``synform up
---chaos``), the last command when stopping -- is decided by the pure
-``agents.agent_loop.AgentLoop``, the same the virtual-time shell drives. Until a first
-pose arrives the agent holds still (it has sent no command, so the world keeps it at rest).
+the next instant finds its pose waiting (a late one is awaited up to the pose timeout; a
+fresh run's first instant uses the pose that started the agent, ``_start``); only an
+instant whose pose nobody asked for (a restarted agent's first one, one after a skipped
+instant or a missing pose) queries the world (``pose_queries``). The predicted trajectory
+is sent only while anyone subscribes it (a leaf follower's is carried by no link). Zenoh
+callbacks only validate and enqueue; what an instant does -- with or without a pose, the
+blind-tick budget and the safe stop, the bounded inbox, live clock faults
+(``control/clock/<self>``, from ``synform up --chaos``), the last command when stopping --
+is decided by the pure ``agents.agent_loop.AgentLoop``, the same the virtual-time shell
+drives. Until a first pose arrives the agent holds still (it has sent no command, so the
+world keeps it at rest).
 """
 
 from __future__ import annotations
@@ -234,12 +235,20 @@ class AgentProcess:
 
     def _start(self, arrival_mono_s: float, pose: PoseMsg) -> None:
         """The first sign of the world (the first of its pose publications or a pose reply;
-        whichever comes first) places this agent on the run's clock (:func:`run_start`)."""
+        whichever comes first) places this agent on the run's clock (:func:`run_start`).
+
+        A pose of the run's first period whose robot is at rest (velocity 0: no command
+        yet) is also the first instant's: the robot stays where it is until this agent
+        commands it, at that instant, less than δ later. A fresh fleet then starts without
+        a pose query per robot at once (a world they swamp answers them too late, and an
+        instant without a pose sends no command, so the next one queries again)."""
         with self._start_lock:
             if self._t0 is None:
                 self._t0, self._mono0 = run_start(
                     self.loop.clock, self.period_s, arrival_mono_s, pose.t_s
                 )
+                if pose.t_s < self.period_s and pose.velocity == (0.0, 0.0):
+                    self._ahead = (0, pose)
                 self._started.set()
 
     def _on_pose_published(self, key: str, payload: bytes) -> None:

@@ -7,7 +7,9 @@ answered with the pose at T = 0, so agents hold still until then. Commands
 (``sim_world.world.World``). Poses are computed at the instant a query arrives
 (``world/pose/<robot>``: the pose an agent gets is as old as the reply's trip back) and
 published every period from T = 0 on. The first round starts the agents with the held
-replies, and it is never dropped, unlike later ones, which a congested router may shed. A
+replies, and it is never dropped, unlike later ones, which a congested router may shed; it
+carries what a reply does (the range sensor's view, the velocity), since a fresh run's
+agents control their first instant from it. A
 command that names its sender's next sampling instant (``next_in_s``) is answered on
 ``world/pose_next/<robot>`` with the pose there under that command (``pose_ahead``), so an
 agent needs no query per instant (``docs/protocol.md``, "Poses delivered ahead"). A reply
@@ -363,7 +365,10 @@ class WorldProcess:
                 t = self._now_locked()
                 self._reconcile_tokens(t)
                 silent = self.dog.period(self.gt, t)
-                poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
+                if first_round:  # as a query's reply: what the agents' first instants use
+                    start = {rid: self._pose_reply(rid, t)[1] for rid in self.scn.robots}
+                else:
+                    poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
                 held = [(q, self._pose_reply(rid, t)) for rid, q in self._held.items()]
                 self._held.clear()
@@ -372,12 +377,12 @@ class WorldProcess:
             for rid in silent:
                 limit = self.dog.period_s * SILENT_PERIODS
                 log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
-            for rid, pose in poses.items():
-                payload = wire.encode_pose(PoseMsg(rid, *pose, t))
-                if first_round:  # it starts the waiting agents: never dropped
+            if first_round:  # it starts the waiting agents: never dropped
+                for rid, payload in start.items():
                     self.bus.put(wire.key_pose(self.scn.fleet, rid), payload)
-                else:
-                    self._pose_pubs[rid].put(payload)
+            else:
+                for rid, pose in poses.items():
+                    self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
             first_round = False
             self._take_telemetry()
             if ended:
