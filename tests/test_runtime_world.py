@@ -46,11 +46,17 @@ def test_world_obeys_valid_commands_and_counts_bad_ones(procs, tmp_path: Path) -
         while not bus.get(wire.key_scenario("demo"), timeout_s=1.0):
             assert time.monotonic() < deadline
         started = threading.Event()
-        bus.subscribe(wire.key_pose("demo", "leader"), lambda k, p: started.set())
+        rounds: list[PoseMsg] = []
+        bus.subscribe(wire.key_pose("demo", "leader"),
+                      lambda k, p: (rounds.append(wire.decode_pose(p)), started.set()))  # fmt: skip
         time.sleep(1.0)  # the world is up, but without its robot the run has not started
         assert _pose(bus, "leader") is None
         bus.token(wire.key_alive("demo", "agent/leader"))  # we are the leader's agent
         assert started.wait(20.0)
+        # The T = 0 round carries what a reply does: a fresh agent's first instant uses it.
+        t0_round = rounds[0]
+        assert t0_round.t_s < 0.1 and t0_round.sensed == (Sensed(3.0, 0.0, 0.5),)
+        assert t0_round.velocity == (0.0, 0.0)
         p0 = _pose(bus, "leader")
         assert (p0.robot, p0.x_m, p0.y_m) == ("leader", 0.0, 0.0)  # at rest until commanded
         assert p0.sensed == (Sensed(3.0, 0.0, 0.5),)  # its range sensor: the near obstacle
