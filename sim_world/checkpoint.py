@@ -12,7 +12,7 @@ are the shell's (``synform/observe/checkpoint_file.py``).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,9 +43,9 @@ class Checkpointer:
 
     def take(
         self, gt: GroundTruth, dog: Watchdog, shell: Mapping[str, Any]
-    ) -> tuple[dict[str, Any], dict[str, Any]]:
-        """(the next journal chunk, the head) as plain values, copies or immutable: they
-        can be encoded while the world goes on."""
+    ) -> tuple[Callable[[], dict[str, Any]], dict[str, Any]]:
+        """(what builds the next journal chunk, the head), as plain values, copies or
+        immutable: both can be built and encoded while the world goes on."""
         chunk, head, self.mark = gt.state(self.mark)
         self.chunks += 1
         return chunk, {

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -246,15 +246,19 @@ class GroundTruth:
         """A tick that can no longer change: it has its report, or is ``SEAL_S`` old."""
         return tick.telemetry is not None or tick.t_true_s < self.now_s - SEAL_S
 
-    def state(self, mark: Mark) -> tuple[dict[str, Any], dict[str, Any], Mark]:
+    def state(self, mark: Mark) -> tuple[Callable[[], dict[str, Any]], dict[str, Any], Mark]:
         """The state as plain values, in two parts: what the record gained since ``mark``
         and will never change again (samples, events, sealed ticks: a journal's next
         chunk), and all the rest (small: poses, held commands, the ticks not sealed yet);
         and the mark after the chunk. Costs what was added, not the run's length; shares
-        nothing that changes later (rows are new lists, reports and events immutable)."""
+        nothing that changes later (rows are new lists, reports and events immutable).
+
+        The chunk comes as a function that builds it: its ticks are sealed, so they can be
+        turned into rows after the caller lets the world go on (the shell takes the state
+        under the lock every command waits for; at 100 robots the rows were most of it)."""
         smp = self.samples
         n, m = mark["samples"], mark["events"]
-        ticks, sealed_to = {}, {}
+        sealed, head_ticks, sealed_to = {}, {}, {}
         for rid, by_key in self._ticks.items():
             items = [
                 (key, by_key[key]) for key in self._tick_keys[rid][mark["ticks"].get(rid, 0) :]
@@ -262,21 +266,24 @@ class GroundTruth:
             k = 0
             while k < len(items) and self.sealed(items[k][1]):
                 k += 1
-            ticks[rid] = [_tick_row(key, t) for key, t in items]
+            sealed[rid] = items[:k]
+            head_ticks[rid] = [_tick_row(key, t) for key, t in items[k:]]
             sealed_to[rid] = k
-        chunk = {
-            "samples": {
-                "t_s": smp.t_s[n:],
-                "poses": {rid: poses[n:] for rid, poses in smp.poses.items()},
-                "formation_error_m": {f: e[n:] for f, e in smp.formation_error_m.items()},
-            },
-            "events": self.events[m:],
-            "ticks": {rid: rows[: sealed_to[rid]] for rid, rows in ticks.items()},
+        samples = {
+            "t_s": smp.t_s[n:],
+            "poses": {rid: poses[n:] for rid, poses in smp.poses.items()},
+            "formation_error_m": {f: e[n:] for f, e in smp.formation_error_m.items()},
         }
+        events = self.events[m:]
+
+        def chunk() -> dict[str, Any]:
+            ticks = {rid: [_tick_row(key, t) for key, t in items] for rid, items in sealed.items()}
+            return {"samples": samples, "events": events, "ticks": ticks}
+
         head = {
             "now_s": self.now_s,
             "world": self.world.state(),
-            "ticks": {rid: rows[sealed_to[rid] :] for rid, rows in ticks.items()},
+            "ticks": head_ticks,
             "last": {rid: list(last) for rid, last in self._last.items()},
             "epochs": {rid: [list(e) for e in eps] for rid, eps in self._epochs.items()},
             "early": [_telemetry_row(t) for t in self._early.values()],

@@ -96,7 +96,8 @@ class Journal:
         self.sizes: list[tuple[int, int]] = []  # (chunk, head) bytes per checkpoint
 
     def take(self, gt: GroundTruth, dog: Watchdog, shell: dict | None = None) -> None:
-        chunk, head = self.cp.take(gt, dog, shell or {})
+        build_chunk, head = self.cp.take(gt, dog, shell or {})
+        chunk = build_chunk()
         self.sizes.append((len(msgpack.packb(chunk)), len(msgpack.packb(head))))
         self.chunks.append(_msgpack(chunk))
         self.head = _msgpack(head)
@@ -118,8 +119,8 @@ def _all(gt: GroundTruth, dog: Watchdog) -> str:
     """Everything the run leaves (the record, its metrics, the watchdog), exactly."""
     rec = gt.record()
     m = run_metrics(SPEC, "up", 0, gt.duration_s, rec.ticks, rec.samples, rec.counters)
-    whole_state = gt.state({"samples": 0, "events": 0, "ticks": {}})
-    return repr((rec, m, dog.state(), whole_state))
+    chunk, head, mark = gt.state({"samples": 0, "events": 0, "ticks": {}})
+    return repr((rec, m, dog.state(), chunk(), head, mark))
 
 
 def test_a_checkpoint_round_trips_exactly() -> None:

@@ -402,8 +402,8 @@ class WorldProcess:
     # -- checkpoints -----------------------------------------------------------------------
 
     def write_checkpoint(self) -> None:
-        """The state: taken under the lock, encoded and written outside it (the journal's
-        chunk appended, the head renamed over the old one)."""
+        """The state: taken under the lock, its journal chunk built, and both encoded and
+        written outside it (the chunk appended, the head renamed over the old one)."""
         if self.files is None or self._t0 is None:
             return
         t_start, cpu_start = time.perf_counter(), time.thread_time()
@@ -419,7 +419,7 @@ class WorldProcess:
             }  # fmt: skip
             chunk, head = self._checkpointer.take(self.gt, self.dog, shell)
         locked_ms = 1e3 * (time.perf_counter() - t_start)
-        chunk_bytes, head_bytes = pack(chunk), pack(head)  # nothing in them changes now
+        chunk_bytes, head_bytes = pack(chunk()), pack(head)  # nothing in them changes now
         try:
             self.checkpoint_bytes = self.files.write(chunk_bytes, head_bytes)
         except OSError as exc:  # the run goes on; a kill now would lose more of it
