@@ -365,10 +365,9 @@ class WorldProcess:
                 t = self._now_locked()
                 self._reconcile_tokens(t)
                 silent = self.dog.period(self.gt, t)
-                if first_round:  # as a query's reply: what the agents' first instants use
-                    start = {rid: self._pose_reply(rid, t)[1] for rid in self.scn.robots}
-                else:
-                    poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
+                poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
+                # The first round as replies (sensed, velocity): fresh agents' first instants.
+                start = [self._pose_reply(rid, t) for rid in poses] if first_round else []
                 ended = self.gt.ended
                 held = [(q, self._pose_reply(rid, t)) for rid, q in self._held.items()]
                 self._held.clear()
@@ -377,10 +376,9 @@ class WorldProcess:
             for rid in silent:
                 limit = self.dog.period_s * SILENT_PERIODS
                 log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
-            if first_round:  # it starts the waiting agents: never dropped
-                for rid, payload in start.items():
-                    self.bus.put(wire.key_pose(self.scn.fleet, rid), payload)
-            else:
+            for key, payload in start:  # it starts the waiting agents: never dropped
+                self.bus.put(key, payload)
+            if not first_round:
                 for rid, pose in poses.items():
                     self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
             first_round = False
