@@ -258,7 +258,7 @@ class GroundTruth:
         under the lock every command waits for; at 100 robots the rows were most of it)."""
         smp = self.samples
         n, m = mark["samples"], mark["events"]
-        sealed, head_ticks, sealed_to = {}, {}, {}
+        sealed, head_ticks = {}, {}
         for rid, by_key in self._ticks.items():
             items = [
                 (key, by_key[key]) for key in self._tick_keys[rid][mark["ticks"].get(rid, 0) :]
@@ -268,7 +268,6 @@ class GroundTruth:
                 k += 1
             sealed[rid] = items[:k]
             head_ticks[rid] = [_tick_row(key, t) for key, t in items[k:]]
-            sealed_to[rid] = k
         samples = {
             "t_s": smp.t_s[n:],
             "poses": {rid: poses[n:] for rid, poses in smp.poses.items()},
@@ -292,7 +291,7 @@ class GroundTruth:
         after = {
             "samples": len(smp.t_s),
             "events": len(self.events),
-            "ticks": {rid: mark["ticks"].get(rid, 0) + k for rid, k in sealed_to.items()},
+            "ticks": {rid: mark["ticks"].get(rid, 0) + len(s) for rid, s in sealed.items()},
         }
         return chunk, head, after
 

@@ -5,7 +5,6 @@ puts an agent on the run's clock (``run_start``, pure)."""
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import pytest
 
@@ -14,48 +13,13 @@ from synform.agents.clock import SkewedClock, first_tick_mono
 from synform.messages import PoseMsg
 from synform.runtime.agent_process import AgentProcess, run_start
 from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.tools.bench.tick import MemoryBus
 
 TRIO = load_scenario(resolve_scenario("chaos_trio"))  # a 0.5 m/s leader, a·δ = 0.5 m/s
 
 
-class _Endpoint:
-    """A publisher, querier, subscription or inbox that records puts and yields nothing."""
-
-    def __init__(self) -> None:
-        self.sent: list[bytes] = []
-        self.subscribed = True
-
-    def put(self, payload: bytes) -> None:
-        self.sent.append(payload)
-
-    def has_subscribers(self) -> bool:
-        return self.subscribed
-
-    def get(self, parameters: str = "") -> list[tuple[str, bytes]]:
-        return []
-
-    def drain(self) -> list[tuple[str, bytes]]:
-        return []
-
-    def undeclare(self) -> None:
-        pass
-
-
-class FakeBus:
-    def __init__(self) -> None:
-        self.endpoints: dict[str, _Endpoint] = {}
-
-    def _at(self, key: str, *_: Any, **__: Any) -> _Endpoint:
-        return self.endpoints.setdefault(key, _Endpoint())
-
-    querier = publisher = subscribe = inbox = _at
-
-    def token(self, key: str) -> None:
-        pass
-
-
-def _agent(rid: str) -> tuple[AgentProcess, FakeBus]:
-    bus = FakeBus()
+def _agent(rid: str) -> tuple[AgentProcess, MemoryBus]:
+    bus = MemoryBus()
     proc = AgentProcess(bus, TRIO, rid, assembly.robot_clock(TRIO, rid))  # type: ignore[arg-type]
     return proc, bus
 
@@ -71,7 +35,7 @@ def test_the_first_instant_controls_from_the_velocity_the_pose_carries(
     proc._t0 = time.monotonic()
     proc._ahead = (0, PoseMsg("leader", 3.0, 0.0, 0.0, 30.0, step=0, velocity=velocity))
     proc._tick(0, 0.0, 0.0, 0.1)
-    (payload,) = bus.endpoints[wire.key_cmd(TRIO.fleet, "leader")].sent
+    (payload,) = bus.at[wire.key_cmd(TRIO.fleet, "leader")].sent
     v = wire.decode_cmd(payload).v_mps
     assert v_lo - 1e-9 <= v <= v_hi + 1e-9
 
@@ -81,13 +45,13 @@ def test_the_trajectory_goes_out_only_while_anyone_subscribes_it(subscribed: boo
     """A leaf follower's trajectory (no link carries it, no monitor watches) is not sent;
     its command is, either way."""
     proc, bus = _agent("f1")
-    tx = bus.endpoints[wire.key_tx(TRIO.fleet, "f1")]
+    tx = bus.at[wire.key_tx(TRIO.fleet, "f1")]
     tx.subscribed = subscribed
     proc._t0 = time.monotonic()
     proc._ahead = (0, PoseMsg("f1", -1.0, 0.0, 0.0, 0.0, step=0))
     proc._tick(0, 0.0, 0.0, 0.1)
     assert len(tx.sent) == (1 if subscribed else 0)
-    assert len(bus.endpoints[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1
+    assert len(bus.at[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1
 
 
 @pytest.mark.parametrize(
@@ -105,7 +69,7 @@ def test_a_fresh_runs_first_instant_uses_the_pose_that_started_the_agent(
     proc._tick(0, 0.0, 0.0, 0.1)
     assert proc.pose_queries == queries
     # The stand-in's query answers nothing: only a seeded instant has a pose to command from.
-    assert len(bus.endpoints[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1 - queries
+    assert len(bus.at[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1 - queries
 
 
 def test_a_fresh_run_starts_every_agent_with_the_run() -> None:

@@ -185,7 +185,7 @@ def scale(
     type=click.IntRange(bench_tick.WARMUP_TICKS + 10, 100_000),
     default=600,
     show_default=True,
-    help="Instants to run (the first 50 are not timed).",
+    help=f"Instants to run (the first {bench_tick.WARMUP_TICKS} are not timed).",
 )
 @click.option(
     "--evict-mb",

@@ -307,11 +307,8 @@ def run_repeated(
         runs.append(run(n_agents, progress=lambda s, i=i: say(f"run {i + 1}/{n_runs}: {s}"),
                         **kwargs))  # fmt: skip
 
-    def each(key: str) -> list:
-        return [r.get(key) for r in runs]
-
     def worst(key: str, pick: Callable[[list], Any]) -> Any:
-        vals = [v for v in each(key) if v is not None]
+        vals = [r[key] for r in runs if r.get(key) is not None]
         return pick(vals) if vals else None
 
     return {

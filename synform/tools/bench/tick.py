@@ -34,20 +34,22 @@ from synform.tools import formation_gen
 WARMUP_TICKS = 50  # the first instants wait for the leader's messages and fill caches
 
 
-class _Endpoint:
-    """A publisher (keeps what was put), an inbox (hands out what was queued), a querier
-    or a subscription (nothing)."""
+class MemoryEndpoint:
+    """A publisher (keeps what was put; ``subscribed`` is its matching status), an inbox
+    (hands out what was queued), a querier (answers nothing) or a subscription (keeps its
+    callback)."""
 
     def __init__(self) -> None:
         self.sent: list[bytes] = []
         self.queued: list[tuple[str, bytes]] = []
         self.callback: Callable[[str, bytes], None] | None = None
+        self.subscribed = True
 
     def put(self, payload: bytes) -> None:
         self.sent.append(payload)
 
     def has_subscribers(self) -> bool:
-        return True
+        return self.subscribed
 
     def drain(self) -> list[tuple[str, bytes]]:
         out, self.queued = self.queued, []
@@ -60,18 +62,19 @@ class _Endpoint:
         pass
 
 
-class _MemoryBus:
-    """What an ``AgentProcess`` declares, by key, in memory."""
+class MemoryBus:
+    """What an ``AgentProcess`` declares, by key, in memory (also the agent shell's tests'
+    stand-in for a router)."""
 
     def __init__(self) -> None:
-        self.at: dict[str, _Endpoint] = {}
+        self.at: dict[str, MemoryEndpoint] = {}
 
-    def _endpoint(self, key: str, *_: Any, **__: Any) -> _Endpoint:
-        return self.at.setdefault(key, _Endpoint())
+    def _endpoint(self, key: str, *_: Any, **__: Any) -> MemoryEndpoint:
+        return self.at.setdefault(key, MemoryEndpoint())
 
     publisher = querier = inbox = _endpoint
 
-    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> _Endpoint:
+    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> MemoryEndpoint:
         end = self._endpoint(key)
         end.callback = callback
         return end
@@ -101,7 +104,7 @@ def run(ticks: int = 600, evict_mb: float = 64.0) -> dict:
     scn = scenario_from_dict(formation_gen.tree_scenario(3, duration_s=ticks * 0.1 + 1.0))
     fleet, dt = scn.fleet, scn.period_s
     robots = ("leader", "f1")
-    buses = {r: _MemoryBus() for r in robots}
+    buses = {r: MemoryBus() for r in robots}
     procs = {
         r: AgentProcess(buses[r], scn, r, assembly.robot_clock(scn, r))  # type: ignore[arg-type]
         for r in robots
