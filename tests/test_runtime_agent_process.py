@@ -24,6 +24,12 @@ def _agent(rid: str) -> tuple[AgentProcess, MemoryBus]:
     return proc, bus
 
 
+def _deliver(bus: MemoryBus, pose: PoseMsg) -> None:
+    """The world's pose delivered ahead for ``pose.step`` (``world/pose_next/<robot>``)."""
+    key = wire.key_pose_next(TRIO.fleet, pose.robot)
+    bus.at[key].queued.append((key, wire.encode_pose(pose)))
+
+
 @pytest.mark.parametrize(("velocity", "v_lo", "v_hi"), [((1.5, 0.0), 1.0, 2.0), (None, 0.0, 0.5)])
 def test_the_first_instant_controls_from_the_velocity_the_pose_carries(
     velocity: tuple[float, float] | None, v_lo: float, v_hi: float
@@ -32,9 +38,8 @@ def test_the_first_instant_controls_from_the_velocity_the_pose_carries(
     first command stays within a·δ = 0.5 m/s of it; a pose without one (an older world)
     leaves it starting from rest."""
     proc, bus = _agent("leader")
-    proc._t0 = time.monotonic()
-    proc._ahead = (0, PoseMsg("leader", 3.0, 0.0, 0.0, 30.0, step=0, velocity=velocity))
-    proc._tick(0, 0.0, 0.0, 0.1)
+    _deliver(bus, PoseMsg("leader", 3.0, 0.0, 0.0, 30.0, step=0, velocity=velocity))
+    proc.instant_at(0, 30.0)
     (payload,) = bus.at[wire.key_cmd(TRIO.fleet, "leader")].sent
     v = wire.decode_cmd(payload).v_mps
     assert v_lo - 1e-9 <= v <= v_hi + 1e-9
@@ -47,9 +52,8 @@ def test_the_trajectory_goes_out_only_while_anyone_subscribes_it(subscribed: boo
     proc, bus = _agent("f1")
     tx = bus.at[wire.key_tx(TRIO.fleet, "f1")]
     tx.subscribed = subscribed
-    proc._t0 = time.monotonic()
-    proc._ahead = (0, PoseMsg("f1", -1.0, 0.0, 0.0, 0.0, step=0))
-    proc._tick(0, 0.0, 0.0, 0.1)
+    _deliver(bus, PoseMsg("f1", -1.0, 0.0, 0.0, 0.0, step=0))
+    proc.instant_at(0, 0.0)
     assert len(tx.sent) == (1 if subscribed else 0)
     assert len(bus.at[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1
 
@@ -65,8 +69,11 @@ def test_a_fresh_runs_first_instant_uses_the_pose_that_started_the_agent(
     at the first instant: no query. A moving robot, a pose without a velocity or a later
     pose (a restart) is queried for."""
     proc, bus = _agent("f1")
-    proc._start(time.monotonic(), PoseMsg("f1", -1.0, 0.0, 0.0, t_s, velocity=velocity))
-    proc._tick(0, 0.0, 0.0, 0.1)
+    key = wire.key_pose(TRIO.fleet, "f1")  # the world's pose publication starts the agent
+    bus.at[key].callback(
+        key, wire.encode_pose(PoseMsg("f1", -1.0, 0.0, 0.0, t_s, velocity=velocity))
+    )
+    proc.instant_at(0, t_s)
     assert proc.pose_queries == queries
     # The stand-in's query answers nothing: only a seeded instant has a pose to command from.
     assert len(bus.at[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1 - queries

@@ -313,6 +313,18 @@ class AgentProcess:
                 self.skipped_ticks += 1
         self._last_command(step)
 
+    def play_true_time(self, true_s: float) -> None:
+        """Outside :meth:`run`, for a bench or a test that plays true time: this process's
+        clock (the monotonic clock less the run's T = 0) reads ``true_s`` now."""
+        self._t0 = time.monotonic() - true_s
+
+    def instant_at(self, step: int, true_s: float) -> None:
+        """Sampling instant ``step`` now, at true time ``true_s`` (:meth:`play_true_time`),
+        the next one a period later: what :meth:`run` does at each instant, without its
+        pacing. The pose is whatever the world delivered for ``step``, else queried."""
+        self.play_true_time(true_s)
+        self._tick(step, true_s, 0.0, true_s + self.period_s)
+
     def _last_command(self, step: int) -> None:
         """Stopped while the world still answers (no blind braking yet): the first period of
         the safe stop as the last command; once this agent's token is gone, the robot's

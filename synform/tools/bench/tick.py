@@ -4,7 +4,7 @@ A leader and its follower of a generated three-robot tree run as the agent proce
 (``AgentProcess``) on an in-memory bus: each instant the world's pose is waiting in the
 delivered-pose inbox (the robots move under their own commands, ``step_pose``), and the
 leader's trajectory reaches the follower's receive callback half a period after it was
-sent. The follower's instant (``_tick``) and its receive callback are timed in the
+sent. The follower's instant (``AgentProcess.instant_at``) and its receive callback are timed in the
 thread's own CPU time; its telemetry says what each instant did (``statuses``).
 
 A live agent sleeps 99 % of a period while other processes use the cores, so its every
@@ -83,12 +83,6 @@ class MemoryBus:
         pass
 
 
-def _set_clock(proc: AgentProcess, true_s: float) -> None:
-    """The bench plays true time: ``proc``'s clock (the monotonic clock less its run's
-    T = 0) reads ``true_s`` now, whatever the wall clock did meanwhile."""
-    proc._t0 = time.monotonic() - true_s
-
-
 def _summary(values_ms: list[float]) -> dict[str, float]:
     ordered = sorted(values_ms)
     return {
@@ -123,19 +117,17 @@ def run(ticks: int = 600, evict_mb: float = 64.0) -> dict:
             buses[rid].at[wire.key_pose_next(fleet, rid)].queued.append(
                 (wire.key_pose_next(fleet, rid), wire.encode_pose(pose))
             )
-            proc._asked = step
-            _set_clock(proc, t_s)
             if rid == "f1" and evict_mb > 0:
                 evict += 1.0
             c0 = time.thread_time_ns()
-            proc._tick(step, t_s, 0.0, t_s + dt)
+            proc.instant_at(step, t_s)
             if rid == "f1" and step >= WARMUP_TICKS:
                 tick_ms.append((time.thread_time_ns() - c0) / 1e6)
             cmd = wire.decode_cmd(buses[rid].at[wire.key_cmd(fleet, rid)].sent[-1])
             poses[rid] = step_pose(x, y, th, cmd.v_mps, cmd.w_radps, dt)
         sent = buses["leader"].at[wire.key_tx(fleet, "leader")].sent
         if sent:
-            _set_clock(procs["f1"], t_s + 0.5 * dt)  # it arrives half a period after
+            procs["f1"].play_true_time(t_s + 0.5 * dt)  # it arrives half a period after
             c0 = time.thread_time_ns()
             rx.callback(wire.key_rx(fleet, "f1", "leader"), sent[-1])
             if step >= WARMUP_TICKS:
