@@ -8,9 +8,12 @@ same ones:
 * **pose or no pose.** With a pose, the controller ticks. Without one (the world or the
   router is unreachable) the leader source still takes the instant's messages
   (``UnifiedAgent.tick_without_pose``), so Alg. 2/3's ``idx`` stays aligned with the
-  sampling instants; for ``blind_ticks`` instants in a row nothing is sent (zero-order
-  hold: one lost reply is not an outage), after that the **safe stop** (decelerate within
-  the acceleration bounds) until poses return;
+  sampling instants; for ``blind_ticks`` instants in a row the held command is sent
+  again (zero-order hold: one lost reply is not an outage; the actuators already apply
+  it, and sending it asks the world for the next instant's pose, so one late pose does
+  not leave the next instant to a query), after that the **safe stop** (decelerate
+  within the acceleration bounds) until poses return. Before its first pose a robot
+  sends nothing: it has no command to hold;
 * **a bounded inbox**: at most ``inbox_max`` messages between two instants, the rest
   dropped and counted (``inbox_full``), so a flood cannot grow memory;
 * **live clock faults**: at most ``clock_faults_max`` pending; each becomes a clock event
@@ -145,8 +148,9 @@ class AgentLoop:
             self.blind += 1
             brake = self.blind > self.blind_ticks  # no world for a while: stop safely, blind
             est = core.tick_without_pose(step, local_s, inbox, brake)
-            return Instant(step, local_s, core.velocity if brake else None, None, "no_pose",
-                           est, None)  # fmt: skip
+            # Braking: the safe stop's next command; holding: the held one, once there is one.
+            command = core.velocity if brake or self._started else None
+            return Instant(step, local_s, command, None, "no_pose", est, None)
         if velocity is not None and (self.blind or not self._started):
             # Its own commands may not have reached the actuators (a restart, or an outage
             # the world braked through): control on from what they really do.

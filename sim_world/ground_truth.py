@@ -181,9 +181,9 @@ class GroundTruth:
         rid = tel.robot
         if rid not in self._ticks:
             return "unknown_robot"
-        if tel.action == "no_pose":
-            return None  # no core tick, no command: nothing to attach
         tick = self._ticks[rid].get((tel.epoch, tel.step))
+        if tick is None and tel.action == "no_pose":
+            return None  # an instant without a pose may send no command: nothing to attach
         if tick is not None and self.sealed(tick):  # a tick's record changes only this long
             return "duplicate" if tick.telemetry is not None else "late"
         if tick is not None:

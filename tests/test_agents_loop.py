@@ -26,10 +26,12 @@ def test_without_a_pose_it_holds_for_the_budget_then_brakes_within_bounds() -> N
     for k in range(20):  # up to speed
         it = loop.instant(k, 0.1 * k, pose)
         pose = (pose[0] + 0.1 * it.command[0], 0.0, 0.0)
-    v0 = loop.core.velocity[0]
+    held = loop.core.velocity
+    v0 = held[0]
     assert v0 > 0.3
     sent = [loop.instant(20 + k, 2.0 + 0.1 * k, None) for k in range(BLIND_TICKS + 6)]
-    assert [it.command for it in sent[:BLIND_TICKS]] == [None] * BLIND_TICKS  # hold
+    # Hold: the held command again (it asks the world for the next pose), then brake.
+    assert [it.command for it in sent[:BLIND_TICKS]] == [held] * BLIND_TICKS
     assert all(it.action == "no_pose" and it.message is None for it in sent)
     braking = [it.command[0] for it in sent[BLIND_TICKS:]]
     a = TRIO.controller.a_v_max_mps2 * TRIO.period_s
@@ -38,6 +40,13 @@ def test_without_a_pose_it_holds_for_the_budget_then_brakes_within_bounds() -> N
     assert braking[-1] == 0.0  # stopped
     it = loop.instant(40, 4.0, pose)  # the pose is back: control again, the budget reset
     assert it.action == "control" and it.message is not None and loop.blind == 0
+
+
+def test_before_its_first_pose_a_robot_has_no_command_to_hold() -> None:
+    loop = _loop("f1")
+    sent = [loop.instant(k, 0.1 * k, None) for k in range(BLIND_TICKS + 1)]
+    assert [it.command for it in sent[:BLIND_TICKS]] == [None] * BLIND_TICKS
+    assert sent[-1].command == (0.0, 0.0)  # the safe stop from rest
 
 
 def test_the_inbox_and_the_clock_faults_are_bounded() -> None:

@@ -92,9 +92,12 @@ def test_a_world_restart_resumes_its_state(run: SimResult) -> None:
 
 
 def test_a_pose_outage_holds_then_brakes_blind(run: SimResult) -> None:
-    """f2 without poses for 1 s: 3 instants hold (nothing sent), then the safe stop."""
+    """f2 without poses for 1 s: 3 instants hold (the held command sent again), then the
+    safe stop."""
+    before = _rows(run, "f2", 15.8, 16.0)[-1]
     rows = _rows(run, "f2", 16.0, 17.0)
-    assert [r.action for r in rows] == ["no_pose"] * 7
+    assert [r.action for r in rows] == ["no_pose"] * 10
+    assert [(r.v_cmd, r.w_cmd) for r in rows[:3]] == [(before.v_cmd, before.w_cmd)] * 3
     assert [abs(r.v_cmd) for r in rows][-1] == 0.0
 
 

@@ -24,9 +24,10 @@ the previous instant -> ``UnifiedAgent.tick`` -> command to the world, predicted
 to ``tx/<self>``, telemetry. The command says how far away the next instant is
 (``next_in_s``), and the world answers with the pose there (``world/pose_next/<self>``), so
 the next instant finds its pose waiting (a late one is awaited up to the pose timeout; a
-fresh run's first instant uses the pose that started the agent, ``_start``); only an
-instant whose pose nobody asked for (a restarted agent's first one, one after a skipped
-instant or a missing pose) queries the world (``pose_queries``). The predicted trajectory
+fresh run's first instant uses the pose that started the agent, ``_start``); an instant
+without its pose still sends a command (the held one, or the safe stop's) and so asks for
+the next; only an instant whose pose nobody asked for (a restarted agent's first one, one
+after a skipped instant) queries the world (``pose_queries``). The predicted trajectory
 is sent only while anyone subscribes it (a leaf follower's is carried by no link). Zenoh
 callbacks only validate and enqueue; what an instant does -- with or without a pose, the
 blind-tick budget and the safe stop, the bounded inbox, live clock faults
