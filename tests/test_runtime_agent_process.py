@@ -45,17 +45,23 @@ def test_the_first_instant_controls_from_the_velocity_the_pose_carries(
     assert v_lo - 1e-9 <= v <= v_hi + 1e-9
 
 
-@pytest.mark.parametrize("subscribed", [True, False])
-def test_the_trajectory_goes_out_only_while_anyone_subscribes_it(subscribed: bool) -> None:
+@pytest.mark.parametrize(
+    ("rid", "subscribed", "sent"),
+    [("f2", True, 1), ("f2", False, 0), ("f1", True, 1), ("f1", False, 1)],
+)
+def test_a_leafs_trajectory_goes_out_only_while_anyone_subscribes_it(
+    rid: str, subscribed: bool, sent: int
+) -> None:
     """A leaf follower's trajectory (no link carries it, no monitor watches) is not sent;
-    its command is, either way."""
-    proc, bus = _agent("f1")
-    tx = bus.at[wire.key_tx(TRIO.fleet, "f1")]
+    a leader's (f1 leads f2) is, whatever the matching status says; the command is, either
+    way."""
+    proc, bus = _agent(rid)
+    tx = bus.at[wire.key_tx(TRIO.fleet, rid)]
     tx.subscribed = subscribed
-    _deliver(bus, PoseMsg("f1", -1.0, 0.0, 0.0, 0.0, step=0))
+    _deliver(bus, PoseMsg(rid, -1.0, 0.0, 0.0, 0.0, step=0))
     proc.instant_at(0, 0.0)
-    assert len(tx.sent) == (1 if subscribed else 0)
-    assert len(bus.at[wire.key_cmd(TRIO.fleet, "f1")].sent) == 1
+    assert len(tx.sent) == sent
+    assert len(bus.at[wire.key_cmd(TRIO.fleet, rid)].sent) == 1
 
 
 @pytest.mark.parametrize(

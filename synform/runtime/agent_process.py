@@ -28,7 +28,8 @@ fresh run's first instant uses the pose that started the agent, ``_start``); an 
 without its pose still sends a command (the held one, or the safe stop's) and so asks for
 the next; only an instant whose pose nobody asked for (a restarted agent's first one, one
 after a skipped instant) queries the world (``pose_queries``). The predicted trajectory
-is sent only while anyone subscribes it (a leaf follower's is carried by no link). Zenoh
+of a robot with followers is always sent; a leaf follower's (carried by no link) only while
+anyone subscribes it. Zenoh
 callbacks only validate and enqueue; what an instant does -- with or without a pose, the
 blind-tick budget and the safe stop, the bounded inbox, live clock faults
 (``control/clock/<self>``, from ``synform up --chaos``), the last command when stopping --
@@ -141,6 +142,10 @@ class AgentProcess:
         # The message and the telemetry leave together in one of Zenoh's batches: one wake
         # of its sending thread instead of two, a fraction of a ms later than express.
         self._tx = bus.publisher(wire.key_tx(fleet, rid), express=False)
+        # A robot with followers always sends its trajectory: Zenoh's matching status can
+        # say "no subscriber" for a while after one is declared (seen at 150 agents, the
+        # router saturated), and a link must not hang on it. A leaf's goes only to monitors.
+        self._has_followers = any(leader == rid for leader, _ in scn.links)
         self._telemetry = bus.publisher(wire.key_telemetry(fleet, rid), express=False)
         self._started = threading.Event()
         self._start_lock = threading.Lock()
@@ -351,9 +356,9 @@ class AgentProcess:
             it = self.loop.instant(step, local_s, xyt, pose.sensed, pose.velocity)
         if it.command is not None:
             self._command(step, *it.command, next_s)
-        # Only while anyone subscribes it: a leaf follower's, which no link carries, is
-        # not even encoded unless a monitor watches it.
-        if it.message is not None and self._tx.has_subscribers():
+        # A leaf follower's, which no link carries, is not even encoded unless a monitor
+        # watches it.
+        if it.message is not None and (self._has_followers or self._tx.has_subscribers()):
             self._tx.put(wire.encode_state(it.message))
         self._report(it, jitter_s, woke_s, rtt_ms if pose is not None else None)
 
