@@ -1,12 +1,12 @@
-"""The monitor's pure parts: true time from pose publications, pose instants, and link
-delays from matched payloads."""
+"""The monitor's pure parts: true time from pose publications, pose instants, link
+delays from matched payloads, and which reports without a pose stand for a tick."""
 
 from __future__ import annotations
 
 import pytest
 
-from synform.messages import PoseMsg
-from synform.runtime.monitor_process import DelayMatcher, PoseGroups, TrueClock
+from synform.messages import PoseMsg, Telemetry
+from synform.runtime.monitor_process import DelayMatcher, HeldCommands, PoseGroups, TrueClock
 
 
 def test_true_clock_takes_the_least_delayed_publication() -> None:
@@ -71,3 +71,24 @@ def test_memory_is_bounded_and_a_forgotten_delivery_is_told() -> None:
     assert m.rx("rx/f1/leader", b"x", 9.1) == (None, False)
     assert m.rx("rx/f1/leader", b"y", 9.2) == (None, True)  # the oldest waiting one goes
     assert m.rx("rx/f1/leader", bytes([2]), 9.5) == (pytest.approx(7.5), False)
+
+
+def _report(epoch: int, action: str) -> Telemetry:
+    return Telemetry(
+        robot="f1", epoch=epoch, step=0, pid=1, t_local_s=0.0, action=action, status="",
+        error=None, command=(0.5, 0.0), seq_used=None, ahead_steps=None, idx=None,
+        syn_point=False, solve_ms=None, jitter_ms=0.0, pose_rtt_ms=None, tick_ms=0.0,
+        deadline_misses=0, skipped_ticks=0, counters={}, cpu_s=0.0, rss_mb=0.0,
+    )  # fmt: skip
+
+
+def test_a_report_without_a_pose_is_a_tick_once_its_agent_has_had_a_pose() -> None:
+    """Before its first pose an agent holds no command and sends none; after one, an
+    instant without a pose sends the held command again: a tick. A restarted agent (a new
+    epoch) starts without one again."""
+    held = HeldCommands()
+    assert not held.is_tick(_report(1, "no_pose"))
+    assert held.is_tick(_report(1, "control"))
+    assert held.is_tick(_report(1, "no_pose"))
+    assert not held.is_tick(_report(2, "no_pose"))
+    assert held.is_tick(_report(2, "brake")) and held.is_tick(_report(2, "no_pose"))

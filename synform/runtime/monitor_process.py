@@ -27,7 +27,7 @@ from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
 
 from synform import wire
-from synform.messages import PoseMsg
+from synform.messages import PoseMsg, Telemetry
 from synform.observe.recording import FormationLogger, Pose
 from synform.runtime.drop_log import DropLog
 from synform.runtime.transport import Bus, Callback
@@ -133,6 +133,21 @@ class DelayMatcher:
         return None, _bound(self._early_rx, self._size)
 
 
+class HeldCommands:
+    """Whether a report of an instant without a pose stands for a tick: such an instant
+    sends its held command again (or the safe stop's), except before its agent's first
+    pose, when it has no command to hold (docs/protocol.md, "Run lifecycle")."""
+
+    def __init__(self) -> None:
+        self._posed: dict[str, int] = {}  # robot -> the epoch that has had a pose
+
+    def is_tick(self, tel: Telemetry) -> bool:
+        if tel.action != "no_pose":
+            self._posed[tel.robot] = tel.epoch
+            return True
+        return self._posed.get(tel.robot) == tel.epoch
+
+
 def _bound(d: OrderedDict, size: int) -> bool:
     """Forget the oldest entry beyond ``size``; whether one was forgotten."""
     if len(d) <= size:
@@ -157,6 +172,7 @@ class Monitor:
         self._groups = PoseGroups(frozenset(scn.robots))
         self._pose: dict[str, Pose] = {}
         self._delays = DelayMatcher()
+        self._held = HeldCommands()
         self._before_clock: deque[tuple[str, bytes, float]] = deque()
         self._faults = deque(
             sorted(fault_window_events(scn.network, scn.duration_s), key=lambda e: e["t_s"])
@@ -245,8 +261,9 @@ class Monitor:
                 self.drops.drop("telemetry_before_start", self._before_clock.popleft()[0])
             return
         self.seen["telemetry"] += 1
-        if tel.action == "no_pose":  # no controller step, no command: an event, not a tick
+        if tel.action == "no_pose":  # no controller step; a tick if it sent a command
             self.logger.event({"t_s": t, "robot": tel.robot, "event": "no_pose", "step": tel.step})
+        if not self._held.is_tick(tel):
             return
         # phase error needs the leader's ticks in true time: the world's run folder has it
         self.logger.tick(
