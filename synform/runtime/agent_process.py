@@ -29,13 +29,12 @@ without its pose still sends a command (the held one, or the safe stop's) and so
 the next; only an instant whose pose nobody asked for (a restarted agent's first one, one
 after a skipped instant) queries the world (``pose_queries``). The predicted trajectory
 of a robot with followers is always sent; a leaf follower's (carried by no link) only while
-anyone subscribes it. Zenoh
-callbacks only validate and enqueue; what an instant does -- with or without a pose, the
-blind-tick budget and the safe stop, the bounded inbox, live clock faults
-(``control/clock/<self>``, from ``synform up --chaos``), the last command when stopping --
-is decided by the pure ``agents.agent_loop.AgentLoop``, the same the virtual-time shell
-drives. Until a first pose arrives the agent holds still (it has sent no command, so the
-world keeps it at rest).
+anyone subscribes it. Zenoh callbacks only validate and enqueue; what an instant does --
+with or without a pose, the blind-tick budget and the safe stop, the bounded inbox, live
+clock faults (``control/clock/<self>``, from ``synform up --chaos``), the last command when
+stopping -- is decided by the pure ``agents.agent_loop.AgentLoop``, the same the
+virtual-time shell drives. Until a first pose arrives the agent holds still (it has sent no
+command, so the world keeps it at rest).
 """
 
 from __future__ import annotations
