@@ -98,9 +98,8 @@ class EmulatorRouter:
             wire.key_emulator_stats(fleet), express=False, droppable=True
         )
         self._events_pub = bus.publisher(wire.key_emulator_events(fleet))
-        bus.queryable(wire.key_scenario(fleet), self._on_scenario_query)
-        bus.responder(wire.key_emulator_stats(fleet), lambda _: self._stats_payload())
-        bus.responder(wire.key_emulator_faults(fleet), self._on_fault_command)
+        # The data path before anything that answers: whoever got an answer from this
+        # emulator (the scenario, its stats) finds its tx subscribed.
         # Only the senders of its own links: a tx travels to the emulators that delay it
         # and nowhere else (across a mesh, to the shards that own its links).
         for sender in sorted(self._routes):
@@ -110,6 +109,9 @@ class EmulatorRouter:
         self._pose_sub = bus.subscribe(
             f"{wire.key_prefix(fleet)}/world/pose/*", self._on_world_pose
         )
+        bus.queryable(wire.key_scenario(fleet), self._on_scenario_query)
+        bus.responder(wire.key_emulator_stats(fleet), lambda _: self._stats_payload())
+        bus.responder(wire.key_emulator_faults(fleet), self._on_fault_command)
         bus.token(wire.key_alive(fleet, wire.emulator_name(*shard)))
 
     def _now_s(self) -> float:
