@@ -365,22 +365,25 @@ class WorldProcess:
                 t = self._now_locked()
                 self._reconcile_tokens(t)
                 silent = self.dog.period(self.gt, t)
-                poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
-                # The first round as replies (sensed, velocity): fresh agents' first instants.
-                start = [self._pose_reply(rid, t) for rid in poses] if first_round else []
+                start: dict[str, tuple[str, bytes]] = {}
+                poses: dict[str, tuple[float, float, float]] = {}
+                if first_round:  # as replies (sensed, velocity): fresh agents' first instants,
+                    # and the answer to each query held until T = 0 (only held before it)
+                    start = {rid: self._pose_reply(rid, t) for rid in self.scn.robots}
+                else:
+                    poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
-                held = [(q, self._pose_reply(rid, t)) for rid, q in self._held.items()]
+                held = [(q, start[rid]) for rid, q in self._held.items()]
                 self._held.clear()
             for query, reply in held:  # the agents that asked before T = 0 start now
                 query.answer([reply])
             for rid in silent:
                 limit = self.dog.period_s * SILENT_PERIODS
                 log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
-            for key, payload in start:  # it starts the waiting agents: never dropped
+            for key, payload in start.values():  # it starts the waiting agents: never dropped
                 self.bus.put(key, payload)
-            if not first_round:
-                for rid, pose in poses.items():
-                    self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
+            for rid, pose in poses.items():
+                self._pose_pubs[rid].put(wire.encode_pose(PoseMsg(rid, *pose, t)))
             first_round = False
             self._take_telemetry()
             if ended:
