@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 def bench(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
@@ -41,6 +43,22 @@ def test_bench_sim_writes_json(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     out = json.loads((tmp_path / "s.json").read_text())
     assert out["virtual_s"] == 2.0 and out["speedup_best"] > 0
+
+
+def test_bench_sim_times_a_generated_tree(tmp_path: Path) -> None:
+    res = bench(
+        "sim", "--agents", "4", "--repeats", "1", "--set", "duration_s=1",
+        "--json", str(tmp_path / "s.json"),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    out = json.loads((tmp_path / "s.json").read_text())
+    assert out["robots"] == 4 and out["scenario"] == "tree_4"
+    assert out["robot_s_per_s"] == pytest.approx(4 * out["speedup_best"])
+
+
+def test_bench_sim_refuses_a_scenario_and_agents_together() -> None:
+    res = bench("sim", "default", "--agents", "4")
+    assert res.returncode == 2 and "not both" in res.stderr
 
 
 def test_bench_tick_times_a_follower_that_controls(tmp_path: Path) -> None:

@@ -7,7 +7,15 @@ from pathlib import Path
 
 import click
 
-from synform.cli.common import config_errors, console, fail, file_option, load, set_option
+from synform.cli.common import (
+    config_errors,
+    console,
+    fail,
+    file_option,
+    load,
+    set_option,
+    tree,
+)
 from synform.cli.runtime_common import EXIT_RUNTIME
 from synform.observe.run_folder import write_json
 from synform.tools import formation_gen
@@ -64,15 +72,28 @@ def mpc(steps: int, clock: str, json_path: Path | None) -> None:
 
 @bench.command("sim")
 @click.argument("scenario", required=False)
+@click.option(
+    "--agents",
+    "n_agents",
+    type=click.IntRange(1, formation_gen.MAX_ROBOTS),
+    help="Time a generated tree of N robots (`synform scenario tree`; default: the SCENARIO).",
+)
 @click.option("--repeats", type=click.IntRange(1, 100), default=3, show_default=True)
 @set_option
 @json_option
 @config_errors
 def sim(
-    scenario: str | None, repeats: int, overrides: tuple[str, ...], json_path: Path | None
+    scenario: str | None,
+    n_agents: int | None,
+    repeats: int,
+    overrides: tuple[str, ...],
+    json_path: Path | None,
 ) -> None:
-    """Virtual seconds per wall second of `synform sim` (default scenario)."""
-    scn = load(scenario, overrides)
+    """Virtual seconds per wall second of `synform sim` (default scenario), and robot-seconds
+    per wall second."""
+    if n_agents is not None and scenario is not None:
+        raise click.UsageError("give a SCENARIO or --agents, not both")
+    scn = load(scenario, overrides) if n_agents is None else tree(n_agents, overrides)
     with console.status(f"sim {scn.name} ×{repeats}"):
         result = sim_speed.run(scn, repeats)
     _emit(result, json_path)

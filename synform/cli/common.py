@@ -13,7 +13,8 @@ from rich.console import Console
 from rich.markup import escape
 
 from synform.scenario.fields import ScenarioError
-from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.scenario.loading import load_scenario, resolve_scenario, scenario_from_dict
+from synform.scenario.overrides import apply_overrides
 from synform.scenario.schema import Scenario
 
 # Tables stay readable when piped to a file or a CI log (no terminal width to go by).
@@ -83,3 +84,12 @@ set_option = click.option(
 
 def load(scenario: str | None, overrides: tuple[str, ...]) -> Scenario:
     return load_scenario(resolve_scenario(scenario), list(overrides))
+
+
+def tree(n_robots: int, overrides: tuple[str, ...], branching: int = 2) -> Scenario:
+    """The generated tree formation of ``n_robots`` (``synform scenario tree``), overridden
+    and validated like a file."""
+    from synform.tools import formation_gen  # the CLI's modules import it lazily
+
+    raw = formation_gen.tree_scenario(n_robots, branching)
+    return scenario_from_dict(apply_overrides(raw, list(overrides)))

@@ -1,4 +1,6 @@
-"""``synform bench sim``: how many times faster than real time the sim shell runs."""
+"""``synform bench sim``: how many times faster than real time the sim shell runs, and how
+many robot-seconds it simulates per wall second (the figure that says how large a formation
+the sim shell carries)."""
 
 from __future__ import annotations
 
@@ -24,4 +26,5 @@ def run(scn: Scenario, repeats: int = 3) -> dict:
         "speedup_best": scn.duration_s / best,
         "speedup_median": scn.duration_s / sorted(walls)[len(walls) // 2],
         "ticks_per_s": ticks / best,
+        "robot_s_per_s": len(scn.robots) * scn.duration_s / best,
     }
