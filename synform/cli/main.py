@@ -15,6 +15,7 @@ COMMANDS = {  # name -> "module:attribute" of its click command
     "build-solver": "synform.cli.solver_cmd:build_solver",
     "deploy": "synform.cli.deploy_cmd:deploy",
     "explore": "synform.cli.explore_cmd:explore",
+    "export": "synform.cli.export_cmd:export",
     "emulator": "synform.cli.emulator_cmd:emulator",
     "fault": "synform.cli.fault_cmd:fault",
     "monitor": "synform.cli.monitor_cmd:monitor",
@@ -28,7 +29,12 @@ COMMANDS = {  # name -> "module:attribute" of its click command
 }
 
 
-OPTIONAL = {"rerun": "monitor", "rerun_cli": "monitor", "matplotlib": "report"}  # -> extra
+OPTIONAL = {  # -> extra
+    "rerun": "monitor",
+    "rerun_cli": "monitor",
+    "matplotlib": "report",
+    "rosbags": "ros2",
+}
 
 
 def _needs_extra(exc: ModuleNotFoundError) -> str | None:
@@ -88,7 +94,9 @@ def main() -> None:
             raise
         from synform.cli.common import fail
 
-        fail(f"{exc.name} is not installed: pip install 'synform[{extra}]'", 1)
+        fail(
+            f"{(exc.name or '').split('.')[0]} is not installed: pip install 'synform[{extra}]'", 1
+        )
 
 
 if __name__ == "__main__":
