@@ -34,6 +34,7 @@ OPTIONAL = {  # -> extra
     "rerun_cli": "monitor",
     "matplotlib": "report",
     "rosbags": "ros2",
+    "xxhash": "ros2",
 }
 
 
