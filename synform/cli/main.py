@@ -21,6 +21,7 @@ COMMANDS = {  # name -> "module:attribute" of its click command
     "monitor": "synform.cli.monitor_cmd:monitor",
     "protocol": "synform.cli.protocol_cmd:protocol",
     "report": "synform.cli.report_cmd:report",
+    "ros2": "synform.cli.ros2_cmd:ros2",
     "scenario": "synform.cli.scenario_cmd:scenario",
     "sim": "synform.cli.sim_cmd:sim",
     "study": "synform.cli.study_cmd:study",

@@ -34,6 +34,7 @@ _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.
 CLIENT_OPEN_TIMEOUT_MS = 2000
 UNDECLARE_RETRY_S = 0.001  # a subscription's running callback returns within microseconds
 Callback = Callable[[str, bytes], None]
+AttachedCallback = Callable[[str, bytes, bytes | None], None]  # (key, payload, attachment)
 Refused = Callable[[str], str | None]  # endpoint -> why its router refused us, or None
 QueryHandler = Callable[[str, str], list[tuple[str, bytes]]]  # (key, parameters) -> replies
 # (key, parameters, the query) -> replies now, or None: the handler kept the query
@@ -243,8 +244,9 @@ class Publisher:
     def __init__(self, pub: Any) -> None:
         self._pub = pub
 
-    def put(self, payload: bytes) -> None:
-        self._pub.put(payload)
+    def put(self, payload: bytes, attachment: bytes | None = None) -> None:
+        """``attachment``: bytes carried beside the payload (rmw_zenoh's sample metadata)."""
+        self._pub.put(payload, attachment=attachment)
 
     def has_subscribers(self) -> bool:
         """Whether a subscriber of its key is known (Zenoh's matching status, kept by the
@@ -425,6 +427,21 @@ class Bus:
             callback(str(sample.key_expr), _payload(sample))
 
         return Subscription(self, self._keep(self._s.declare_subscriber(key, on_sample)))
+
+    def subscribe_attached(self, key: str, callback: AttachedCallback) -> Subscription:
+        """:meth:`subscribe`, the callback also getting the sample's attachment (or None)."""
+
+        def on_sample(sample: Any) -> None:
+            att = sample.attachment
+            callback(
+                str(sample.key_expr), _payload(sample), None if att is None else att.to_bytes()
+            )
+
+        return Subscription(self, self._keep(self._s.declare_subscriber(key, on_sample)))
+
+    def session_id(self) -> str:
+        """This session's Zenoh id, as Zenoh prints it (lowercase hex)."""
+        return str(self._s.info.zid())
 
     def inbox(self, key: str, capacity: int) -> Inbox:
         """Subscribe ``key`` into a ring of the ``capacity`` newest samples, read by polling."""
