@@ -54,3 +54,45 @@ def bridge(
         )
         br.run(stop)
     err_console.print(f"synform ros2 bridge: {br.summary()}", highlight=False, soft_wrap=True)
+
+
+@ros2.command("world")
+@client_options
+@domain_option
+@click.option(
+    "--mocap",
+    is_flag=True,
+    help="Poses from /<robot>/pose (geometry_msgs/PoseStamped) instead of /<robot>/odom.",
+)
+@runtime_errors
+def world(
+    endpoint: str,
+    fleet: str,
+    connect_timeout_s: float,
+    secrets_dir: Path | None,
+    domain: int,
+    mocap: bool,
+) -> None:
+    """Take the world's role for ROS 2 robots: poses from their odometry (or motion
+    capture), agents' commands to their /<robot>/cmd_vel, for the scenario's duration."""
+    from synform.ros2.ros_world import NODE_NAME, RosWorld  # rosbags loads only here
+
+    die_with_parent()
+    setup_logging("ros2-world")
+    stop = stop_on_signals()
+    overlay = process_overlay(secrets_dir, "world")
+    joined = join_fleet(endpoint, fleet, connect_timeout_s, stop, overlay)
+    if joined is None:
+        return
+    bus, scn, _ = joined
+    with bus:
+        rw = RosWorld(bus, scn, domain, mocap)
+        err_console.print(
+            f"synform ros2 world: {scn.name} as ROS 2 node /{NODE_NAME} (domain {domain})",
+            highlight=False,
+        )
+        rw.run(stop)
+    drops = dict(rw.drops.counts)
+    err_console.print(
+        f"synform ros2 world: {rw.forwarded} commands forwarded, drops {drops}", highlight=False
+    )
