@@ -312,3 +312,18 @@ def test_without_the_ros2_extra_export_says_what_to_install(run_dir: Path) -> No
     assert res.returncode == 1 and res.stderr.strip().splitlines() == [
         "synform: error: rosbags is not installed: pip install 'synform[ros2]'"
     ], res.stderr
+
+
+def test_the_foxglove_layout_shows_topics_an_export_of_default_has() -> None:
+    from synform.ros2.run_topics import scenario_topics
+
+    layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove_layout.json").read_text())
+    panels = layout["configById"]
+    shown = set(panels["3D!map"]["topics"])
+    for panel in panels.values():
+        shown |= {p["value"].split(".")[0] for p in panel.get("paths", [])}
+        shown |= {panel["topicPath"]} if "topicPath" in panel else set()
+    exported = {t.name for t in scenario_topics(load_scenario(resolve_scenario("default"), []))}
+    assert shown <= exported and len(shown) >= 20, shown - exported
+    placed = json.dumps(layout["layout"])
+    assert all(f'"{panel_id}"' in placed for panel_id in panels)  # every panel is on screen

@@ -23,7 +23,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from synform.observe.report.run_data import load_run
 from synform.ros2 import ros_types as rt
-from synform.ros2.run_topics import Topic, run_messages, run_topic_list
+from synform.ros2.run_topics import Topic, run_messages, scenario_topics
 
 ROSBAG2_VERSION = 9  # metadata.yaml version of Jazzy's rosbag2
 _NEVER = QosTime(sec=2147483647, nsec=4294967295)  # rmw's "infinite" duration
@@ -61,7 +61,7 @@ class ExportSummary:
 
 def _write_bag(run_dir: Path, bag_dir: Path) -> dict[str, int]:
     run = load_run(run_dir)
-    topics = run_topic_list(run)
+    topics = scenario_topics(run.scenario)
     messages = run_messages(run)
     store = rt.typestore()
     with Writer(bag_dir, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP) as bag:

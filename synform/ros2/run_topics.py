@@ -12,6 +12,7 @@ from typing import Any
 
 from synform.observe.report.run_data import RunData
 from synform.ros2 import ros_types as rt
+from synform.scenario.schema import Scenario
 from synform.sim_world.formation import desired_pose
 
 
@@ -41,9 +42,10 @@ def robot_topics(robot: str, follower: bool) -> list[Topic]:
     return topics
 
 
-def run_topic_list(run: RunData) -> list[Topic]:
-    followers = set(run.followers)
-    topics = [t for r in run.scenario.robots for t in robot_topics(r, r in followers)]
+def scenario_topics(scn: Scenario) -> list[Topic]:
+    """Every topic an export of a run of ``scn`` has, in order."""
+    followers = {f for _, f in scn.links}
+    topics = [t for r in scn.robots for t in robot_topics(r, r in followers)]
     return [
         *topics,
         Topic("/tf", rt.TF_MESSAGE),
@@ -141,7 +143,7 @@ def _obstacles(run: RunData) -> Any:
 
 def run_messages(run: RunData) -> list[tuple[int, str, Any]]:
     """Every message of the run as ``(t_ns, topic, message)``, in time order (ties keep the
-    order of :func:`run_topic_list`), stamped and logged in true time."""
+    order of :func:`scenario_topics`), stamped and logged in true time."""
     msgs: list[tuple[int, str, Any]] = [(0, "/obstacles", _obstacles(run))]
     for robot in run.scenario.robots:
         msgs.extend(_tick_messages(run, robot))
@@ -150,6 +152,6 @@ def run_messages(run: RunData) -> list[tuple[int, str, Any]]:
         (ns_of(ev["t_s"]), "/events", rt.string(json.dumps(ev, separators=(",", ":"))))
         for ev in run.events
     )
-    order = {t.name: i for i, t in enumerate(run_topic_list(run))}
+    order = {t.name: i for i, t in enumerate(scenario_topics(run.scenario))}
     msgs.sort(key=lambda m: (m[0], order[m[1]]))
     return msgs
