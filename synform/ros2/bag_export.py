@@ -21,7 +21,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from synform.observe.report.run_data import load_run
+from synform.observe.report.run_data import RunData, load_run
 from synform.ros2 import ros_types as rt
 from synform.ros2.run_topics import Topic, run_messages, scenario_topics
 
@@ -59,8 +59,7 @@ class ExportSummary:
         return sum(self.counts.values())
 
 
-def _write_bag(run_dir: Path, bag_dir: Path) -> dict[str, int]:
-    run = load_run(run_dir)
+def _write_bag(run: RunData, bag_dir: Path) -> dict[str, int]:
     topics = scenario_topics(run.scenario)
     messages = run_messages(run)
     store = rt.typestore()
@@ -91,20 +90,20 @@ def _clear(out: Path, force: bool) -> None:
 def export_rosbag2(run_dir: Path, bag_dir: Path, force: bool = False) -> ExportSummary:
     """Write ``run_dir`` as the rosbag2 folder ``bag_dir`` (refused if it exists, unless
     ``force``). Raises RunFolderError for a run folder it cannot read."""
-    load_run(run_dir)  # a bad run folder fails before anything is removed
+    run = load_run(run_dir)  # a bad run folder fails before anything is removed
     _clear(bag_dir, force)
-    return ExportSummary(bag_dir, _write_bag(run_dir, bag_dir))
+    return ExportSummary(bag_dir, _write_bag(run, bag_dir))
 
 
 def export_mcap(run_dir: Path, mcap_file: Path, force: bool = False) -> ExportSummary:
     """Write ``run_dir`` as one ``.mcap`` file: the bag's own MCAP (it holds rosbag2's
     metadata as an MCAP metadata record, so ``ros2 bag`` can still read it alone)."""
-    load_run(run_dir)
+    run = load_run(run_dir)
     _clear(mcap_file, force)
     mcap_file.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=mcap_file.parent) as tmp:
         bag_dir = Path(tmp) / mcap_file.stem
-        counts = _write_bag(run_dir, bag_dir)
+        counts = _write_bag(run, bag_dir)
         (written,) = bag_dir.glob("*.mcap")
         written.replace(mcap_file)
     return ExportSummary(mcap_file, counts)
