@@ -87,8 +87,8 @@ def test_the_bridge_speaks_rmw_zenoh_to_a_ros2_listener() -> None:
                 f"@ros2_lv/3/{zid}/0/1/MP/%/%/synform_bridge/%leader%odom/"
                 f"nav_msgs::msg::dds_::Odometry_/{ODOM_HASH}/::,10:,:,:,,"
             )
-            # 5 publishers per robot and /tf, each announced
-            wait_until(lambda: len(ros.tokens) == 1 + 5 * len(scn.robots) + 1, "tokens", WAIT_S)
+            # 5 publishers per robot, /tf and /clock, each announced
+            wait_until(lambda: len(ros.tokens) == 1 + 5 * len(scn.robots) + 2, "tokens", WAIT_S)
             assert odom_token in ros.tokens
             # a query's round trip travels behind the bridge's subscriptions: once it is
             # answered the router holds them, and the fleet's puts below reach the bridge
@@ -130,6 +130,9 @@ def test_the_bridge_speaks_rmw_zenoh_to_a_ros2_listener() -> None:
     ((raw, _),) = ros.on("3/tf/tf2_msgs::msg::dds_::TFMessage_/")[:1]
     (tf,) = STORE.deserialize_cdr(raw, "tf2_msgs/msg/TFMessage").transforms
     assert tf.child_frame_id == "leader/base_link" and tf.transform.translation.x == 1.5
+    ((raw, _),) = ros.on("3/clock/rosgraph_msgs::msg::dds_::Clock_/")  # one round, one tick
+    clock = STORE.deserialize_cdr(raw, "rosgraph_msgs/msg/Clock").clock
+    assert (clock.sec, clock.nanosec) == (12, 300_000_000)
     ((raw, _),) = ros.on("3/f1/cmd_vel/geometry_msgs::msg::dds_::Twist_/")
     twist = STORE.deserialize_cdr(raw, "geometry_msgs/msg/Twist")
     assert (twist.linear.x, twist.angular.z) == (0.5, 0.1)

@@ -34,7 +34,7 @@ def bridge(
     endpoint: str, fleet: str, connect_timeout_s: float, secrets_dir: Path | None, domain: int
 ) -> None:
     """Republish the fleet as ROS 2 topics: /<robot>/odom, cmd_vel, plan,
-    formation_error, local_clock and /tf, until SIGINT/SIGTERM."""
+    formation_error, local_clock, /tf and /clock (true time), until SIGINT/SIGTERM."""
     from synform.ros2.bridge import NODE_NAME, Bridge  # rosbags loads only here
 
     die_with_parent()

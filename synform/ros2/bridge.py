@@ -7,7 +7,9 @@ What it hears and what it publishes, per robot ``r``:
 - ``world/pose/r`` (the world's publication every δ) → ``/r/odom`` and ``/tf``;
 - ``world/cmd/r`` → ``/r/cmd_vel``; ``tx/r`` (the predicted trajectory) → ``/r/plan``;
 - ``telemetry/r`` → ``/r/formation_error`` (eq. 10 as the robot computed it) and
-  ``/r/local_clock`` (its own clock).
+  ``/r/local_clock`` (its own clock);
+- the newest pose's true time → ``/clock``, so ROS 2 nodes with ``use_sim_time`` run on
+  the run's true time.
 
 Stamps are the run's true time: a pose carries it; anything else is stamped with the true
 time of the newest pose plus the time since it arrived here. Zenoh callbacks only enqueue;
@@ -75,6 +77,8 @@ class Bridge:
                 topic = f"/{r}/{suffix}"
                 self._pubs[topic] = self.node.publisher(topic, msgtype)
         self._pubs["/tf"] = self.node.publisher("/tf", rt.TF_MESSAGE)
+        self._pubs["/clock"] = self.node.publisher("/clock", rt.CLOCK)
+        self._clock_ns = -1  # the newest true time published on /clock
         p = wire.key_prefix(scn.fleet)
         for kind, key in (
             ("pose", f"{p}world/pose/*"),
@@ -135,6 +139,9 @@ class Bridge:
         xyt = (pose.x_m, pose.y_m, pose.theta_rad)
         self._pubs[f"/{pose.robot}/odom"].publish(rt.odometry(t, pose.robot, *xyt, v, w))
         self._pubs["/tf"].publish(rt.tf_message(t, {pose.robot: xyt}))
+        if t > self._clock_ns:  # once per publication round of the world, not per robot
+            self._clock_ns = t
+            self._pubs["/clock"].publish(rt.clock(t))
 
     def _plan(self, state: StateMsg, t: int) -> None:
         step = _ns(state.period_s)

@@ -23,6 +23,7 @@ TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 STRING = "std_msgs/msg/String"
 FLOAT64 = "std_msgs/msg/Float64"
+CLOCK = "rosgraph_msgs/msg/Clock"
 
 _ZERO6X6 = np.zeros(36, dtype=np.float64)
 
@@ -188,3 +189,8 @@ def string(text: str) -> Any:
 
 def float64(value: float) -> Any:
     return _t(FLOAT64)(data=value)
+
+
+def clock(t_ns: int) -> Any:
+    """``/clock``: what ROS 2 nodes with ``use_sim_time`` take as their time."""
+    return _t(CLOCK)(clock=stamp(t_ns))
