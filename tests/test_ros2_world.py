@@ -190,7 +190,7 @@ def test_agents_keep_formation_with_ros2_robots_in_the_worlds_place(procs, tmp_p
             f"settled at {settled}; error at the end {robots.errors[-1]}"
         )
         start_err = robots.errors[0][1]
-        assert start_err > 1.0  # it had somewhere to go: 2.2 m from its slot at the start
+        assert start_err > 1.0  # it had somewhere to go: 1.5 m from its slot at the start
     finally:
         robots.close()
     world.terminate()
