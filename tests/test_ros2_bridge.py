@@ -72,7 +72,7 @@ class RosListener:
 def test_the_bridge_speaks_rmw_zenoh_to_a_ros2_listener() -> None:
     endpoint = free_endpoint()
     scn = load_scenario(resolve_scenario("default"), [])
-    p = wire.key_prefix(scn.fleet)
+    fl = scn.fleet
     stop = threading.Event()
     with Bus.router([endpoint]) as _router, Bus.client([endpoint]) as fleet:
         ros = RosListener(endpoint)
@@ -92,18 +92,20 @@ def test_the_bridge_speaks_rmw_zenoh_to_a_ros2_listener() -> None:
             assert odom_token in ros.tokens
             # a query's round trip travels behind the bridge's subscriptions: once it is
             # answered the router holds them, and the fleet's puts below reach the bridge
-            assert bus.get(f"{p}nothing", WAIT_S) == []
+            assert bus.get(wire.key_scenario(fl), WAIT_S) == []
             pose = PoseMsg("leader", 1.5, -2.25, 0.75, t_s=12.3, velocity=(0.4, 0.05))
             t0 = time.time_ns()
             for _ in range(3):
-                fleet.put(f"{p}world/pose/leader", wire.encode_pose(pose))
-            fleet.put(f"{p}world/cmd/f1", wire.encode_cmd(CommandMsg("f1", 1, 3, 0.5, 0.1)))
+                fleet.put(wire.key_pose(fl, "leader"), wire.encode_pose(pose))
+            fleet.put(wire.key_cmd(fl, "f1"), wire.encode_cmd(CommandMsg("f1", 1, 3, 0.5, 0.1)))
             traj = np.array([[0.0, 0.0, 0.0, 0.5, 0.0], [0.05, 0.0, 0.0, 0.5, 0.0]])
             state = StateMsg("f2", 1, 4, 3.0, 0.1, traj)
-            fleet.put(f"{p}tx/f2", wire.encode_state(state))
-            fleet.put(f"{p}telemetry/f3", wire.encode_telemetry(_telemetry("f3", -2.5)))
-            fleet.put(f"{p}world/pose/nobody", wire.encode_pose(PoseMsg("nobody", 0, 0, 0, 1.0)))
-            fleet.put(f"{p}world/cmd/f1", b"\x92garbage")
+            fleet.put(wire.key_tx(fl, "f2"), wire.encode_state(state))
+            fleet.put(wire.key_telemetry(fl, "f3"), wire.encode_telemetry(_telemetry("f3", -2.5)))
+            fleet.put(
+                wire.key_pose(fl, "nobody"), wire.encode_pose(PoseMsg("nobody", 0, 0, 0, 1.0))
+            )
+            fleet.put(wire.key_cmd(fl, "f1"), b"\x92garbage")
 
             odom_key = f"3/leader/odom/nav_msgs::msg::dds_::Odometry_/{ODOM_HASH}"
             wait_until(lambda: len(ros.on(odom_key)) == 3, "three odometry samples", WAIT_S)

@@ -79,12 +79,12 @@ class Bridge:
         self._pubs["/tf"] = self.node.publisher("/tf", rt.TF_MESSAGE)
         self._pubs["/clock"] = self.node.publisher("/clock", rt.CLOCK)
         self._clock_ns = -1  # the newest true time published on /clock
-        p = wire.key_prefix(scn.fleet)
+        fleet = scn.fleet
         for kind, key in (
-            ("pose", f"{p}world/pose/*"),
-            ("cmd", f"{p}world/cmd/*"),
-            ("tx", f"{p}tx/*"),
-            ("telemetry", f"{p}telemetry/*"),
+            ("pose", wire.key_pose(fleet, "*")),
+            ("cmd", wire.key_cmd(fleet, "*")),
+            ("tx", wire.key_tx(fleet, "*")),
+            ("telemetry", wire.key_telemetry(fleet, "*")),
         ):
             bus.subscribe(key, self._enqueuer(kind))
 
