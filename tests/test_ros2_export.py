@@ -207,6 +207,7 @@ def _check_bag(run_dir: Path, messages: Iterator[tuple[str, str, int, Any]]) -> 
     assert (mk.pose.position.x, mk.pose.position.y) == (OBSTACLE["x_m"], OBSTACLE["y_m"])
     assert mk.scale.x == 2 * OBSTACLE["radius_m"]
     events = [json.loads(x) for x in (run_dir / "events.jsonl").open() if x.strip()]
+    assert len(events) >= 2  # f1's and f3's syn points at least
     assert [json.loads(m.data) for _, _, m in by_topic["/events"]] == events
     assert [ns for _, ns, _ in by_topic["/events"]] == [round(e["t_s"] * 1e9) for e in events]
 
