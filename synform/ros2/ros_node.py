@@ -10,6 +10,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from rosbags.serde import SerdeError
+
 from synform.ros2 import ros_types as rt
 from synform.ros2.rmw_zenoh import PUBLISHER, SUBSCRIPTION, Node, Qos, attachment, gid, topic_key
 from synform.runtime.drop_log import DropLog
@@ -17,8 +19,9 @@ from synform.runtime.transport import Bus
 
 log = logging.getLogger("synform.ros2")
 
-# what rosbags' deserializer raises for bytes that are not CDR of the type
-_BAD_CDR = (ValueError, IndexError, KeyError, struct.error, UnicodeDecodeError)
+# what rosbags' deserializer raises for bytes that are not CDR of the type (it wraps most
+# in SerdeError)
+_BAD_CDR = (SerdeError, ValueError, IndexError, KeyError, struct.error, UnicodeDecodeError)
 SENSOR_QOS = Qos(depth=10)  # reliable, volatile, keep last 10: rclcpp's default profile
 
 
