@@ -61,7 +61,7 @@ class ExportSummary:
 
 def _write_bag(run: RunData, bag_dir: Path) -> dict[str, int]:
     topics = scenario_topics(run.scenario)
-    messages = run_messages(run)
+    counts: Counter[str] = Counter()
     store = rt.typestore()
     with Writer(bag_dir, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP) as bag:
         conns = {
@@ -70,9 +70,9 @@ def _write_bag(run: RunData, bag_dir: Path) -> dict[str, int]:
             )
             for t in topics
         }
-        for t_ns, topic, msg in messages:
+        for t_ns, topic, msg in run_messages(run):
             bag.write(conns[topic], t_ns, rt.serialize(msg))
-    counts = Counter(topic for _, topic, _ in messages)
+            counts[topic] += 1
     return {t.name: counts[t.name] for t in topics}
 
 

@@ -4,6 +4,7 @@ messages and touches no file."""
 
 from __future__ import annotations
 
+import heapq
 import json
 import math
 from collections.abc import Iterator
@@ -96,9 +97,8 @@ def _world_messages(run: RunData) -> Iterator[tuple[int, str, Any]]:
     for k, t_s in enumerate(run.world_t_s):
         t = ns_of(t_s)
         now = {r: tuple(float(v) for v in run.poses[r][k]) for r in robots}
-        yield t, "/tf", rt.tf_message(t, now)
         slots = []
-        for leader, f in links:
+        for leader, f in links:  # in robot order, as their topics are
             cfg = run.scenario.robots[f]
             xd, yd, thd = desired_pose(*now[leader], cfg.rho_m or 0.0, cfg.phi_rad)
             d = 2.0 * cfg.radius_m
@@ -107,6 +107,7 @@ def _world_messages(run: RunData) -> Iterator[tuple[int, str, Any]]:
                 rt.marker(t, "slots", i, rt.SPHERE, (xd, yd, thd), (d, d, 0.05), _colour(i, 0.4))
             )
             yield t, f"/{f}/formation_error_m", rt.float64(float(run.formation_error_m[f][k]))
+        yield t, "/tf", rt.tf_message(t, now)
         yield t, "/slots", rt.marker_array(slots)
         if k > 0:
             segments = [
@@ -141,17 +142,18 @@ def _obstacles(run: RunData) -> Any:
     return rt.marker_array(markers)
 
 
-def run_messages(run: RunData) -> list[tuple[int, str, Any]]:
-    """Every message of the run as ``(t_ns, topic, message)``, in time order (ties keep the
-    order of :func:`scenario_topics`), stamped and logged in true time."""
-    msgs: list[tuple[int, str, Any]] = [(0, "/obstacles", _obstacles(run))]
-    for robot in run.scenario.robots:
-        msgs.extend(_tick_messages(run, robot))
-    msgs.extend(_world_messages(run))
-    msgs.extend(
-        (ns_of(ev["t_s"]), "/events", rt.string(json.dumps(ev, separators=(",", ":"))))
-        for ev in run.events
-    )
+def run_messages(run: RunData) -> Iterator[tuple[int, str, Any]]:
+    """Every message of the run as ``(t_ns, topic, message)``, in time order (ties in the
+    order of :func:`scenario_topics`), stamped and logged in true time. Built as they are
+    consumed (a merge of per-source streams, each already in that order), so a large
+    fleet's run is never all in memory at once."""
     order = {t.name: i for i, t in enumerate(scenario_topics(run.scenario))}
-    msgs.sort(key=lambda m: (m[0], order[m[1]]))
-    return msgs
+    events = sorted(run.events, key=lambda ev: ev["t_s"])  # a world notes some late
+    sources = [
+        iter([(0, "/obstacles", _obstacles(run))]),
+        *(_tick_messages(run, robot) for robot in run.scenario.robots),
+        _world_messages(run),
+        ((ns_of(ev["t_s"]), "/events", rt.string(json.dumps(ev, separators=(",", ":"))))
+         for ev in events),
+    ]  # fmt: skip
+    return heapq.merge(*sources, key=lambda m: (m[0], order[m[1]]))
