@@ -58,6 +58,8 @@ def _ns(t_s: float) -> int:
 
 
 class Bridge:
+    """The ROS 2 node ``/synform_bridge`` of one fleet: its publishers and what feeds them."""
+
     def __init__(self, bus: Bus, scn: Scenario, domain: int) -> None:
         self.scn = scn
         self.drops = DropLog(log)

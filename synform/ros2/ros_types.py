@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -148,7 +149,7 @@ def marker(
     xy_theta: tuple[float, float, float],
     scale: tuple[float, float, float],
     rgba: tuple[float, float, float, float],
-    points: list[tuple[float, float]] = (),  # type: ignore[assignment]
+    points: Sequence[tuple[float, float]] = (),
 ) -> Any:
     """One ``visualization_msgs/Marker`` (ADD, forever) in ``world``."""
     color = _t("std_msgs/msg/ColorRGBA")

@@ -38,6 +38,8 @@ AHEAD_SLACK_S = 0.002  # the period's tick is this close: sleep_until's precise 
 
 
 class RosWorld:
+    """The world of one run whose robots are ROS 2 robots (node ``/synform_world``)."""
+
     def __init__(self, bus: Bus, scn: Scenario, domain: int, mocap: bool = False) -> None:
         self.bus = bus
         self.scn = scn
