@@ -25,7 +25,7 @@ from synform.observe.report.run_data import RunData, load_run
 from synform.ros2 import ros_types as rt
 from synform.ros2.run_topics import Topic, run_messages, scenario_topics
 
-ROSBAG2_VERSION = 9  # metadata.yaml version of Jazzy's rosbag2
+ROSBAG2_VERSION = 9  # metadata.yaml's format version: the newest rosbags writes
 _NEVER = QosTime(sec=2147483647, nsec=4294967295)  # rmw's "infinite" duration
 
 

@@ -1,6 +1,6 @@
 """rmw_zenoh's wire format, as its design document states it (ros2/rmw_zenoh
-``docs/design.md`` at commit 2feea92b2e423b74ae2a4c0171c56ac851db45af, the format of
-rmw_zenoh_cpp 0.2+ for Jazzy and later; docs/ros2.md): the key expression of a topic, the
+``docs/design.md`` at commit 2feea92b2e423b74ae2a4c0171c56ac851db45af, attachments of
+fixed layout; docs/ros2.md): the key expression of a topic, the
 liveliness tokens through which the graph is discovered, the attachment of every sample.
 Pure: strings and bytes in, strings and bytes out."""
 
