@@ -15,11 +15,13 @@ COMMANDS = {  # name -> "module:attribute" of its click command
     "build-solver": "synform.cli.solver_cmd:build_solver",
     "deploy": "synform.cli.deploy_cmd:deploy",
     "explore": "synform.cli.explore_cmd:explore",
+    "export": "synform.cli.export_cmd:export",
     "emulator": "synform.cli.emulator_cmd:emulator",
     "fault": "synform.cli.fault_cmd:fault",
     "monitor": "synform.cli.monitor_cmd:monitor",
     "protocol": "synform.cli.protocol_cmd:protocol",
     "report": "synform.cli.report_cmd:report",
+    "ros2": "synform.cli.ros2_cmd:ros2",
     "scenario": "synform.cli.scenario_cmd:scenario",
     "sim": "synform.cli.sim_cmd:sim",
     "study": "synform.cli.study_cmd:study",
@@ -28,7 +30,13 @@ COMMANDS = {  # name -> "module:attribute" of its click command
 }
 
 
-OPTIONAL = {"rerun": "monitor", "rerun_cli": "monitor", "matplotlib": "report"}  # -> extra
+OPTIONAL = {  # -> extra
+    "rerun": "monitor",
+    "rerun_cli": "monitor",
+    "matplotlib": "report",
+    "rosbags": "ros2",
+    "xxhash": "ros2",
+}
 
 
 def _needs_extra(exc: ModuleNotFoundError) -> str | None:
@@ -88,7 +96,9 @@ def main() -> None:
             raise
         from synform.cli.common import fail
 
-        fail(f"{exc.name} is not installed: pip install 'synform[{extra}]'", 1)
+        fail(
+            f"{(exc.name or '').split('.')[0]} is not installed: pip install 'synform[{extra}]'", 1
+        )
 
 
 if __name__ == "__main__":
