@@ -26,6 +26,7 @@ WINDOW_S = 2.0  # the judgement's grain: a 2 s noisy neighbour spoils one or two
 MIN_EVENTS = 3
 MAX_FRACTION = 0.01  # of a window's instants: without their pose, overrun, woken late
 CPU_SATURATED = 0.95  # of the usable cores: the cause named beside a broken bound
+DELIVERY = "emulator delivery p99"  # the one reason measured in ms, not a fraction
 
 
 @dataclass(frozen=True, slots=True)
@@ -171,14 +172,14 @@ def _broken(w: Window, b: Bounds) -> list[tuple[str, float, float]]:
     out = []
     for what, count, bound in (
         ("instants without their pose", w.without_pose, b.without_pose),
-        ("deadline misses", w.deadline_misses, b.deadline_misses),
-        (f"wake-ups later than {b.late_wakeup_ms:g} ms", w.late_wakeups, b.late_wakeups),
+        ("instants over their deadline", w.deadline_misses, b.deadline_misses),
+        (f"instants woken later than {b.late_wakeup_ms:g} ms", w.late_wakeups, b.late_wakeups),
     ):
         if w.due and count >= MIN_EVENTS and count / w.due > bound:
             out.append((what, count / w.due, bound))
     d = w.delivery_error_ms_p99
     if d is not None and d > b.delivery_error_ms_p99:
-        out.append(("emulator delivery error p99 ms", d, b.delivery_error_ms_p99))
+        out.append((DELIVERY, d, b.delivery_error_ms_p99))
     return out
 
 
@@ -223,8 +224,12 @@ def verdict_line(validity: Mapping, robots: int) -> str:
     parts = []
     for r in validity["reasons"]:
         m = r["measured"]
-        shown = f"{m:.0f} ms > {r['bound']:g} ms" if "ms" in r["what"] else f"{100 * m:.0f} %"
-        parts.append(f"{r['what']} {shown} ({r['from_s']:g}–{r['to_s']:g} s)")
+        shown = (
+            f"{r['what']} {m:.3g} ms > {r['bound']:g} ms"
+            if r["what"] == DELIVERY
+            else f"{100 * m:.0f} % of {r['what']}"
+        )
+        parts.append(f"{shown} ({r['from_s']:g}–{r['to_s']:g} s)")
     line = f"run INVALID over {100 * validity['affected_fraction']:.0f} % of it: "
     line += "; ".join(parts)
     if validity.get("causes"):

@@ -78,3 +78,19 @@ def test_lateness_log_is_bounded_and_summarises_in_ms() -> None:
         log.add(v)
     s = log.summary_ms()
     assert s["n"] == 5 and s["max"] == 4.0
+
+
+def test_lateness_log_summarises_the_errors_since_a_mark() -> None:
+    log = LatenessLog(size=4)
+    for v in (0.001, 0.002):
+        log.add(v)
+    mark = log.count
+    assert log.summary_ms(since=mark) == {"n": 0, "p50": None, "p99": None, "max": None}
+    for v in (0.010, 0.020, 0.030):
+        log.add(v)
+    s = log.summary_ms(since=mark)
+    assert s["n"] == 3 and s["max"] == 30.0 and s["p50"] == 20.0
+    for v in (0.005,) * 5:  # more since the mark than the log keeps: the newest ones
+        log.add(v)
+    s = log.summary_ms(since=mark)
+    assert s["n"] == 8 and s["max"] == 5.0

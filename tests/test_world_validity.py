@@ -7,6 +7,7 @@ import dataclasses
 
 import pytest
 
+from synform import wire
 from synform.messages import Telemetry
 from synform.sim_world.records import TickRecord
 from synform.sim_world.validity import (
@@ -121,7 +122,7 @@ def test_late_wakeups_break_above_a_tenth_of_a_period() -> None:
     assert _judge(ticks)["valid"]
     _mark(ticks, 5, jitter_ms=10.001)
     (r,) = _judge(ticks)["reasons"]
-    assert r["what"] == "wake-ups later than 10 ms"
+    assert r["what"] == "instants woken later than 10 ms"
 
 
 def test_deadline_misses_are_counted_from_cumulative_reports() -> None:
@@ -131,7 +132,7 @@ def test_deadline_misses_are_counted_from_cumulative_reports() -> None:
     assert _judge(ticks, tel)["valid"]
     tel["r1"] = [_tel("r1", 10, 2), _tel("r1", 45, 3)]  # one more, in the same window
     (r,) = _judge(ticks, tel)["reasons"]
-    assert (r["what"], r["from_s"], r["measured"]) == ("deadline misses", 4.0, 5 / 400)
+    assert (r["what"], r["from_s"], r["measured"]) == ("instants over their deadline", 4.0, 5 / 400)
     tel["r1"] = [_tel("r1", 10, 2), _tel("r1", 80, 3)]  # a restart counts from zero: not 4–6 s
     assert _judge(ticks, tel)["valid"]
 
@@ -142,9 +143,9 @@ def test_the_emulators_delivery_error_breaks_above_a_tenth_of_a_period() -> None
     assert _judge(ticks, delivery=at_bound)["valid"]
     v = _judge(ticks, delivery=[Span(4.5, 5.5, 10.5, 200)])
     assert [(r["what"], r["from_s"], r["to_s"]) for r in v["reasons"]] == [
-        ("emulator delivery error p99 ms", 4.0, 6.0)
+        ("emulator delivery p99", 4.0, 6.0)
     ]
-    assert "emulator delivery error p99 ms 10 ms > 10 ms (4–6 s)" in verdict_line(v, 3)
+    assert "emulator delivery p99 10.5 ms > 10 ms (4–6 s)" in verdict_line(v, 3)
 
 
 def test_a_saturated_cpu_is_named_only_as_the_cause_of_a_broken_bound() -> None:
@@ -156,3 +157,20 @@ def test_a_saturated_cpu_is_named_only_as_the_cause_of_a_broken_bound() -> None:
     v = _judge(ticks, cpu=cpu)
     assert [(c["from_s"], c["to_s"]) for c in v["causes"]] == [(4.0, 6.0)]
     assert verdict_line(v, 3).endswith("the machine could not keep up with 3 robots")
+
+
+def test_a_mesh_reports_its_worst_shards_window() -> None:
+    def shard(name: str, p99: float | None) -> dict:
+        late = {"n": 10, "p50": 1.0, "p99": p99, "max": p99}
+        return {"pid": 1, "cpu_s": 0.0, "rss_mb": 0.0, "t_s": 0.0, "links": {}, "relay": {},
+                "unknown_sender": 0, "pending": 0, "lateness_ms": late,
+                "lateness_window_ms": late, "fault_commands": {"applied": 0, "refused": 0},
+                "shard": name}  # fmt: skip
+
+    merged = wire.merge_emulator_stats({"1/2": shard("1/2", 3.0), "2/2": shard("2/2", 12.0)})
+    assert merged["lateness_window_ms"] == {"n": 20, "p50": 1.0, "p99": 12.0, "max": 12.0}
+    one = shard("1/1", 3.0)
+    decoded = wire.decode_emulator_stats(wire.encode_emulator_stats(one))
+    assert decoded["lateness_window_ms"] == one["lateness_window_ms"]
+    del one["lateness_window_ms"]  # an emulator of before: not measured
+    assert wire.decode_emulator_stats(wire.encode_emulator_stats(one))["lateness_window_ms"] is None

@@ -22,6 +22,7 @@ from synform.cli.common import (
     metrics_json_option,
     set_option,
 )
+from synform.runtime.capacity import overload_warning
 from synform.runtime.fleet import FleetConfigError, FleetRun, run_fleet
 from synform.runtime.transport import (
     DEFAULT_ENDPOINT,
@@ -105,6 +106,12 @@ from synform.scenario.loading import resolve_scenario
     help="Emulator routers: a mesh of this many shards, each robot's agent connected to its "
     'own (docs/network.md, "Several emulator routers").',
 )
+@click.option(
+    "--require-valid",
+    is_flag=True,
+    help="Exit 3 (after writing the metrics) if the run was invalid: the machine did not "
+    "keep its timing (instants without their pose, late deliveries; docs/validity.md).",
+)
 @config_errors
 def up(
     scenario: str | None,
@@ -122,6 +129,7 @@ def up(
     secrets_dir: Path | None,
     chaos_path: Path | None,
     emulators: int,
+    require_valid: bool,
 ) -> None:
     """Run SCENARIO (a .toml path or a bundled name; default: default) as a distributed
     system: emulator router, world and one process per robot, over Zenoh, in real time."""
@@ -138,6 +146,8 @@ def up(
             plan = load_plan(chaos_path, scn, ("world", *shards))
         except ChaosError as exc:
             fail(f"--chaos: {exc}")
+    if (warning := overload_warning(len(scn.robots), scn.period_s)) is not None:
+        err_console.print(f"[yellow]synform up: warning:[/] {warning}", highlight=False)
     if endpoint is None:  # two runs on one machine never clash
         endpoint = free_endpoint()
         err_console.print(f"router endpoint: {endpoint}", highlight=False)
@@ -160,6 +170,7 @@ def up(
         secrets_dir=secrets_dir,
         plan=plan,
         emulators=emulators,
+        require_valid=require_valid,
     )
     try:
         code = run_fleet(run, console, err_console)

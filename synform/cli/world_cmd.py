@@ -19,9 +19,11 @@ from synform.observe.run_folder import CHECKPOINT, write_json, write_run
 from synform.observe.summary import goal_failures, summary_table
 from synform.runtime.connect import join_fleet, process_overlay
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
+from synform.runtime.supervisor import EXIT_INVALID
 from synform.runtime.world_process import WorldProcess
 from synform.scenario.loading import scenario_from_dict
 from synform.sim_world.checkpoint import CheckpointError
+from synform.sim_world.validity import verdict_line
 
 
 @click.command("world")
@@ -54,6 +56,12 @@ from synform.sim_world.checkpoint import CheckpointError
     help="Exit 1 (after writing the metrics) unless every follower settled and no robot "
     "was lost during the run: a deployment's exit code then says whether it met its goal.",
 )
+@click.option(
+    "--require-valid",
+    is_flag=True,
+    help="Exit 3 (after writing the metrics) if the run was invalid: the machine did not "
+    "keep its timing (docs/validity.md); checked before --require-settle.",
+)
 @config_errors
 @runtime_errors
 def world(
@@ -65,6 +73,7 @@ def world(
     out_dir: Path | None,
     awaited: tuple[str, ...],
     require_settle: bool,
+    require_valid: bool,
     duration_s: float | None,
     checkpoint_path: Path | None,
 ) -> None:
@@ -94,12 +103,16 @@ def world(
             return
         metrics = proc.metrics(rec)
     console.print(summary_table(metrics))
+    validity = metrics["validity"]
+    console.print(verdict_line(validity, len(metrics["robots"])), highlight=False)
     if json_path is not None:
         write_json(json_path, metrics)
     if out_dir is not None:
         write_run(out_dir, scn, metrics, rec.ticks, rec.samples, rec.events)
     if proc.files is not None:  # the run is complete: nothing left to resume
         proc.files.remove()
+    if require_valid and not validity["valid"]:
+        fail("--require-valid: the run was invalid (docs/validity.md)", EXIT_INVALID)
     failures = goal_failures(metrics, rec.events) if require_settle else []
     if failures:
         fail(f"--require-settle: the run missed its goal: {'; '.join(failures)}", EXIT_RUNTIME)

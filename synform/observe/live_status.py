@@ -10,6 +10,7 @@ from rich.table import Table
 
 from synform import wire
 from synform.messages import Telemetry
+from synform.sim_world.validity import MAX_FRACTION, MIN_EVENTS, Bounds
 
 
 def _f(v: float | None, fmt: str = "{:.2f}") -> str:
@@ -19,8 +20,9 @@ def _f(v: float | None, fmt: str = "{:.2f}") -> str:
 class LiveStatus:
     """The newest telemetry per robot and emulator statistics (fed from Zenoh threads)."""
 
-    def __init__(self, robots: list[str]) -> None:
+    def __init__(self, robots: list[str], period_s: float = 0.1) -> None:
         self.robots = robots
+        self.bounds = Bounds.for_period(period_s)
         self.alive: set[str] = set()
         self._last: dict[str, Telemetry] = {}
         self._emulator: dict[str, dict] = {}  # the last stats of each emulator shard
@@ -55,8 +57,26 @@ class LiveStatus:
         with self._lock:
             self._emulator[stats["shard"]] = stats
 
+    def verdict(self) -> str | None:
+        """ "run INVALID now: …" while the newest reports or the emulator's last window break
+        a bound of docs/validity.md (the world judges the whole run at its end); else None."""
+        with self._lock:
+            last = dict(self._last)
+            windows = [s.get("lateness_window_ms") for s in self._emulator.values()]
+        parts = []
+        p99 = [w["p99"] for w in windows if w and w["p99"] is not None]
+        if p99 and max(p99) > self.bounds.delivery_error_ms_p99:
+            parts.append(f"emulator delivery p99 {max(p99):.0f} ms > "
+                         f"{self.bounds.delivery_error_ms_p99:g} ms")  # fmt: skip
+        no_pose = sum(t.action == "no_pose" for t in last.values())
+        if no_pose >= MIN_EVENTS and no_pose > MAX_FRACTION * len(self.robots):
+            parts.append(f"{100 * no_pose / len(self.robots):.0f} % of robots' last instants "
+                         "without their pose")  # fmt: skip
+        return f"run INVALID now: {'; '.join(parts)}" if parts else None
+
     def line(self) -> str:
-        """One line for logs: each robot's step, action and error as it sees it."""
+        """One line for logs: each robot's step, action and error as it sees it (and the
+        run's verdict while it is invalid)."""
         with self._lock:
             last = dict(self._last)
         parts = []
@@ -67,7 +87,8 @@ class LiveStatus:
                 continue
             err = math.hypot(tel.error[0], tel.error[1]) if tel.error else None
             parts.append(f"{rid} #{tel.step} {tel.action} |e| {_f(err, '{:.2f}')}")
-        return ", ".join(parts)
+        verdict = self.verdict()
+        return ", ".join(parts) + (f" — {verdict}" if verdict else "")
 
     def table(self, title: str) -> Table:
         t = Table(title=title)
@@ -109,6 +130,8 @@ class LiveStatus:
                 f"{_f(late['p50'], '{:.3f}')}/{_f(late['p99'], '{:.3f}')}/"
                 f"{_f(late['max'], '{:.3f}')} ms"
             )
+        if (verdict := self.verdict()) is not None:
+            t.caption = f"{t.caption or ''}\n{verdict}".lstrip()
         return t
 
 

@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterable, Mapping
 from rich.table import Table
 
 from synform.network_emulator.link_stats import LINK_COUNTERS
+from synform.sim_world.validity import verdict_line
 
 
 def _f(v: object, fmt: str = "{:.2f}") -> str:
@@ -45,6 +46,16 @@ def caption(metrics: Mapping) -> str:
         if settled is not None
         else "formation did not settle within the run"
     )
+
+
+def invalid_banner(metrics: Mapping) -> str | None:
+    """The verdict line of a run that judged itself invalid (docs/validity.md); None for a
+    valid run, a sim run, or a metrics file whose section is not readable."""
+    v = metrics.get("validity")
+    try:
+        return None if v is None or v["valid"] else verdict_line(v, len(metrics["robots"]))
+    except (KeyError, TypeError, ValueError):
+        return "run INVALID (its validity section is unreadable)"
 
 
 def goal_failures(metrics: Mapping, events: Iterable[Mapping]) -> list[str]:

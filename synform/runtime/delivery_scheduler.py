@@ -33,13 +33,22 @@ class LatenessLog:
         self._buf[self._n % self._buf.size] = late_s
         self._n += 1
 
-    def summary_ms(self) -> dict[str, float | int | None]:
-        """``n`` (all time) and p50/p99/max in ms over the retained window."""
-        vals = self._buf[: min(self._n, self._buf.size)] * 1e3
+    @property
+    def count(self) -> int:
+        """Errors added so far (a mark for :meth:`summary_ms`'s ``since``)."""
+        return self._n
+
+    def summary_ms(self, since: int = 0) -> dict[str, float | int | None]:
+        """``n`` and p50/p99/max in ms of the errors added after the first ``since`` (of
+        those still retained); ``n`` counts all of them."""
+        kept = min(self._n - since, self._buf.size)
+        idx = np.arange(self._n - kept, self._n) % self._buf.size
+        vals = self._buf[idx] * 1e3
         if vals.size == 0:
             return {"n": 0, "p50": None, "p99": None, "max": None}
         p50, p99 = np.percentile(vals, [50, 99])
-        return {"n": self._n, "p50": float(p50), "p99": float(p99), "max": float(vals.max())}
+        n = self._n - since
+        return {"n": n, "p50": float(p50), "p99": float(p99), "max": float(vals.max())}
 
 
 class DeliveryScheduler:

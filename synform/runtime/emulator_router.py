@@ -93,6 +93,8 @@ class EmulatorRouter:
         # No spinning before each delivery: with N robots there are ~10·N delivery instants
         # a second, and 200 µs of yielding before each would cost a fifth of a core at N=100.
         self.scheduler = DeliveryScheduler(self._deliver, spin_s=0.0)
+        self._window_mark = 0  # deliveries counted at the last periodic stats
+        self._window = self.scheduler.lateness.summary_ms()  # the errors since the one before
         self._scenario_reply = wire.encode_scenario(scn.model_dump(mode="json"), os.getpid())
         self._stats_pub = bus.publisher(
             wire.key_emulator_stats(fleet), express=False, droppable=True
@@ -198,6 +200,9 @@ class EmulatorRouter:
             "unknown_sender": 0,
             "pending": self.scheduler.pending,
             "lateness_ms": self.scheduler.lateness.summary_ms(),
+            # Since the previous periodic stats: the world judges the run's validity per
+            # window from it (docs/validity.md).
+            "lateness_window_ms": self._window,
             "fault_commands": dict(self.fault_commands),
             "shard": wire.shard_text(*self.shard),
         }
@@ -212,6 +217,9 @@ class EmulatorRouter:
             while not stop.wait(STATS_PERIOD_S):
                 if self._started:
                     self._pose_sub.undeclare()
+                late = self.scheduler.lateness
+                mark, self._window_mark = self._window_mark, late.count
+                self._window = late.summary_ms(since=mark)
                 self._stats_pub.put(self._stats_payload())
         finally:
             self.scheduler.stop()

@@ -37,11 +37,12 @@ from synform.observe.summary import summary_table
 from synform.observe.viewer import has_display, web_url
 from synform.runtime.chaos_injector import ChaosRunner
 from synform.runtime.connect import login_refused
-from synform.runtime.supervisor import EXIT_RUNTIME, Child, Supervisor, is_emulator
+from synform.runtime.supervisor import EXIT_INVALID, EXIT_RUNTIME, Child, Supervisor, is_emulator
 from synform.runtime.transport import Bus, TransportError, free_ports
 from synform.scenario.chaos_plan import ChaosPlan
 from synform.scenario.schema import Scenario
 from synform.security.credentials import SecurityError, load_overlays, write_secrets
+from synform.sim_world.validity import verdict_line
 
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 LOG_EVERY_S = 10.0  # status line period without a terminal
@@ -86,6 +87,7 @@ class FleetRun:
     secrets_dir: Path | None = None
     plan: ChaosPlan | None = None
     emulators: int = 1  # emulator shards in the router mesh
+    require_valid: bool = False  # an invalid run exits EXIT_INVALID (docs/validity.md)
 
 
 class FleetConfigError(ValueError):
@@ -190,11 +192,16 @@ def run_fleet(run: FleetRun, console: Console, err_console: Console) -> int:
             write_json(path, metrics)
         console.print(summary_table(metrics))
         console.print(runtime_table(metrics))
+        validity = metrics.get("validity")
+        if validity is not None:
+            console.print(verdict_line(validity, len(metrics["robots"])), highlight=False)
+            if run.require_valid and not validity["valid"]:
+                code = EXIT_INVALID
         if out_dir is not None:
             console.print(f"run folder: {out_dir}")
         if record_path is not None:
             console.print(f"recording: {record_path}")
-    if code == 0 or out_dir is not None:
+    if code in (0, EXIT_INVALID) or out_dir is not None:
         shutil.rmtree(tmp, ignore_errors=True)
     return code
 
@@ -274,7 +281,7 @@ def _supervise(
             return EXIT_SIGNAL[stop.signum]
         dead = failed()
         return _error(err_console, _died(dead) if dead else str(exc))
-    status = LiveStatus(scn.order())
+    status = LiveStatus(scn.order(), scn.period_s)
     with bus:
         bus.watch_alive(wire.key_alive(scn.fleet, "**"), status.on_alive)
         if not quiet:  # decoding every robot's telemetry costs CPU only the display needs

@@ -43,6 +43,8 @@ GRACE_FLOOR_S = 5.0
 STRAGGLER_FACTOR = 3.0
 
 EXIT_RUNTIME = 1  # the run itself failed (a router unreachable, a process lost)
+# --require-valid: the run finished, but the machine did not keep its timing (docs/validity.md)
+EXIT_INVALID = 3
 
 
 def is_emulator(name: str) -> bool:

@@ -56,6 +56,7 @@ from synform.observe.checkpoint_file import CheckpointFiles, pack
 from synform.runtime.drop_log import DropLog
 from synform.runtime.realtime import sleep_until, usage
 from synform.runtime.transport import Bus, HeldQuery
+from synform.runtime.validity_probe import ValidityProbe
 from synform.scenario.schema import Scenario
 from synform.sim_world.checkpoint import Checkpointer, CheckpointError, Restored, restore
 from synform.sim_world.ground_truth import GroundTruth, RunRecord
@@ -130,6 +131,7 @@ class WorldProcess:
         self._emulator_first: dict[str, tuple[int, float, float]] = {}
         self._cpu_at_start_s = 0.0
         self._cpu_before_s = 0.0  # CPU of this run's earlier world processes
+        self.probe = ValidityProbe(scn.period_s)  # what the validity section is judged on
         self.files = None if checkpoint_path is None else CheckpointFiles(checkpoint_path)
         self._checkpointer = Checkpointer(scenario_id(scn))
         # Per checkpoint: how long it held the lock (wall, taking and encoding), and its CPU
@@ -262,6 +264,8 @@ class WorldProcess:
             first = self._emulator_first.get(shard)
             if self._t0 is not None and (first is None or first[0] != stats["pid"]):
                 self._emulator_first[shard] = (stats["pid"], self._now_locked(), stats["cpu_s"])
+            if self._t0 is not None and key:  # a periodic one (not the final query's reply)
+                self.probe.emulator_stats(shard, stats, self._now_locked())
 
     def _on_fault_event(self, key: str, payload: bytes) -> None:
         """A run-time fault change the emulator applied: an event of the run (at the true
@@ -364,6 +368,7 @@ class WorldProcess:
             with self._lock:
                 t = self._now_locked()
                 self._reconcile_tokens(t)
+                self.probe.tick(t)
                 silent = self.dog.period(self.gt, t)
                 start: dict[str, tuple[str, bytes]] = {}
                 poses: dict[str, tuple[float, float, float]] = {}
@@ -566,6 +571,7 @@ class WorldProcess:
             }
         m["processes"] = processes
         m["runtime"] = runtime
+        m["validity"] = self.probe.judge(rec, duration, scn.period_s)
         if self.chaos_events:
             s = rec.samples
             m["chaos"] = fault_report(

@@ -142,14 +142,21 @@ def encode_emulator_stats(stats: dict[str, Any]) -> bytes:
     return _pack("emulator_stats", stats)
 
 
+def _lateness(late: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "n": field_int(late, "n"),
+        **{q: field_opt_float(late, q, -1e6, 1e6) for q in ("p50", "p99", "max")},
+    }
+
+
 def decode_emulator_stats(payload: bytes) -> dict[str, Any]:
     """Validated: ``pid``, ``cpu_s``, ``rss_mb``, ``t_s`` (the emulator's run time),
     ``links`` ({"a->b": link stats of ``docs/network.md``}), ``relay`` ({"a->b":
     {"relayed", "refused"}}), ``unknown_sender``, ``pending``, ``lateness_ms``
-    ({"n", "p50", "p99", "max"}), ``fault_commands`` ({"applied", "refused"}) and
+    ({"n", "p50", "p99", "max"}), ``lateness_window_ms`` (the same since the previous
+    periodic stats; None when absent), ``fault_commands`` ({"applied", "refused"}) and
     ``shard`` (``I/N``; ``1/1`` when absent)."""
     obj = _unpack(payload, "emulator_stats", MAX_STATS_BYTES)
-    late = _map(obj, "lateness_ms", 8)
     shard = field_text(obj, "shard", 16) if "shard" in obj else "1/1"
     if not _SHARD.match(shard):
         raise WireError(f"shard: expected I/N, got {shard!r}")
@@ -162,10 +169,10 @@ def decode_emulator_stats(payload: bytes) -> dict[str, Any]:
         "relay": _links(obj, "relay", lambda c: _counts(c, ("relayed", "refused"))),
         "unknown_sender": field_int(obj, "unknown_sender"),
         "pending": field_int(obj, "pending"),
-        "lateness_ms": {
-            "n": field_int(late, "n"),
-            **{q: field_opt_float(late, q, -1e6, 1e6) for q in ("p50", "p99", "max")},
-        },
+        "lateness_ms": _lateness(_map(obj, "lateness_ms", 8)),
+        "lateness_window_ms": (
+            _lateness(_map(obj, "lateness_window_ms", 8)) if "lateness_window_ms" in obj else None
+        ),
         "fault_commands": _nested(
             "fault_commands", _counts, _map(obj, "fault_commands", 2), ("applied", "refused")
         ),
@@ -181,9 +188,10 @@ def merge_emulator_stats(by_shard: Mapping[str, dict[str, Any]]) -> dict[str, An
     pid, CPU, memory and delivery error."""
     parts = [by_shard[k] for k in sorted(by_shard)]
     late = [p["lateness_ms"] for p in parts]
+    windows = [p["lateness_window_ms"] for p in parts if p.get("lateness_window_ms")]
 
-    def worst(q: str) -> float | None:
-        vals = [x[q] for x in late if x[q] is not None]
+    def worst(q: str, of: list[dict] = late) -> float | None:
+        vals = [x[q] for x in of if x[q] is not None]
         return max(vals) if vals else None
 
     return {
@@ -199,6 +207,14 @@ def merge_emulator_stats(by_shard: Mapping[str, dict[str, Any]]) -> dict[str, An
             "n": sum(x["n"] for x in late),
             **{q: worst(q) for q in ("p50", "p99", "max")},
         },
+        "lateness_window_ms": (
+            {
+                "n": sum(x["n"] for x in windows),
+                **{q: worst(q, windows) for q in ("p50", "p99", "max")},
+            }
+            if windows
+            else None
+        ),
         "fault_commands": {
             k: max(p["fault_commands"][k] for p in parts) for k in ("applied", "refused")
         },

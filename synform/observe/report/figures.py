@@ -8,6 +8,7 @@ going missing.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from synform.observe.report.style import (
     SYNC_STATE_HEX,
     robot_colors_hex,
 )
+from synform.observe.summary import invalid_banner
 from synform.sim_world.formation import desired_pose
 
 WIDTH_IN = 7.2  # one figure width for every plot (≈ a journal's two-column width)
@@ -70,12 +72,13 @@ def _figure(rows: int, height_in: float, **kw: object) -> tuple[Figure, list[Axe
 
 
 def _suptitle(fig: Figure, run: RunData, what: str) -> None:
+    """The page's title; a run that judged itself invalid says so under it, in red."""
     m = run.metrics
-    fig.suptitle(
-        f"{what} — {run.scenario.name} ({m.get('shell', '?')}, seed {m.get('seed', '?')})",
-        fontsize=10,
-        fontweight="bold",
-    )
+    text = f"{what} — {run.scenario.name} ({m.get('shell', '?')}, seed {m.get('seed', '?')})"
+    banner = invalid_banner(m)
+    color = "black" if banner is None else "#b00000"
+    text = text if banner is None else f"{text}\n{textwrap.fill(banner, 95)}"
+    fig.suptitle(text, fontsize=9 if banner else 10, fontweight="bold", color=color)
 
 
 def _no_data(ax: Axes, text: str) -> None:

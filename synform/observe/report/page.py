@@ -9,7 +9,7 @@ from pathlib import Path
 
 from synform.observe.report.figures import FigureSpec
 from synform.observe.report.run_data import RunData
-from synform.observe.summary import COLUMNS, caption, summary_rows, title
+from synform.observe.summary import COLUMNS, caption, invalid_banner, summary_rows, title
 
 CSS = """
 body { font-family: system-ui, sans-serif; margin: 2rem auto; max-width: 1120px;
@@ -25,6 +25,7 @@ figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { color: #444; font-size: 0.9rem; }
 nav a { margin-right: 0.8rem; }
 details { margin: 0.8rem 0; }
+.invalid { color: #b00000; font-weight: bold; border: 2px solid #b00000; padding: 0.4rem; }
 pre { background: #f7f7f7; padding: 0.6rem; overflow-x: auto; font-size: 0.8rem; }
 """
 
@@ -42,6 +43,12 @@ def _metrics_table(metrics: dict) -> str:
             cells.append(f"<td>{_e(v)}</td>" if left else f'<td class="num">{_e(v)}</td>')
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table>{head}{''.join(body)}</table>"
+
+
+def _banner(metrics: dict) -> str:
+    """A run that judged itself invalid says so at the top (docs/validity.md)."""
+    text = invalid_banner(metrics)
+    return "" if text is None else f'<p class="invalid">{_e(text)}</p>\n'
 
 
 def _scenario_table(run: RunData) -> str:
@@ -80,7 +87,7 @@ def write_index(run: RunData, figures: Sequence[tuple[FigureSpec, Path]], out_di
 <title>{_e(title(m))}</title><style>{CSS}</style></head>
 <body>
 <h1>{_e(title(m))}</h1>
-<p class="sub">{_e(run.scenario.description or "")} — {_e(caption(m))}.
+{_banner(m)}<p class="sub">{_e(run.scenario.description or "")} — {_e(caption(m))}.
 Run folder: <code>{_e(run.run_dir)}</code></p>
 <h2>Metrics</h2>
 {_metrics_table(m)}
