@@ -49,12 +49,14 @@ class Bounds:
 @dataclass(frozen=True, slots=True)
 class Span:
     """One measurement over ``[from_s, to_s)`` of true time (an emulator stats window, a
-    CPU reading): ``value`` and the number of samples behind it."""
+    CPU reading): ``value``, the number of samples behind it and, of a delivery window,
+    how many broke the delivery bound (None: not counted)."""
 
     from_s: float
     to_s: float
     value: float | None
     n: int = 1
+    late: int | None = None
 
 
 @dataclass(slots=True)
@@ -67,7 +69,9 @@ class Window:
     without_pose: int = 0  # no pose in time, or no record at all (not run, or lost)
     deadline_misses: int = 0
     late_wakeups: int = 0
-    delivery_error_ms_p99: float | None = None  # the worst emulator window overlapping it
+    delivery_error_ms_p99: float | None = None  # the worst emulator window ending in it
+    deliveries: int = 0  # of the emulator windows ending in it
+    late_deliveries: int | None = None  # of those, later than the bound (None: not counted)
     cpu_busy: float | None = None  # the busiest CPU reading overlapping it
 
 
@@ -154,8 +158,14 @@ def windows(
             prev = tel.deadline_misses
             if more and tel.step in times and (w := at(times[tel.step])) is not None:
                 w.deadline_misses += more
+    for s in delivery:  # an emulator window belongs to the judgement window it ends in
+        if s.value is None or (w := at(min(s.to_s, duration_s))) is None:
+            continue
+        w.delivery_error_ms_p99 = max(w.delivery_error_ms_p99 or s.value, s.value)
+        w.deliveries += s.n
+        if s.late is not None:
+            w.late_deliveries = (w.late_deliveries or 0) + s.late
     for w in out:
-        w.delivery_error_ms_p99 = _worst(delivery, w)
         w.cpu_busy = _worst(cpu, w)
     return out
 
@@ -177,8 +187,12 @@ def _broken(w: Window, b: Bounds) -> list[tuple[str, float, float]]:
     ):
         if w.due and count >= MIN_EVENTS and count / w.due > bound:
             out.append((what, count / w.due, bound))
-    d = w.delivery_error_ms_p99
-    if d is not None and d > b.delivery_error_ms_p99:
+    d, late = w.delivery_error_ms_p99, w.late_deliveries
+    if late is not None:  # counted: like the instants, a few among few are chance
+        broke = late >= MIN_EVENTS and late > MAX_FRACTION * w.deliveries
+    else:
+        broke = d is not None and d > b.delivery_error_ms_p99
+    if broke and d is not None:
         out.append((DELIVERY, d, b.delivery_error_ms_p99))
     return out
 

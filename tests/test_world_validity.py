@@ -148,6 +148,14 @@ def test_the_emulators_delivery_error_breaks_above_a_tenth_of_a_period() -> None
     assert "emulator delivery p99 10.5 ms > 10 ms (4–6 s)" in verdict_line(v, 3)
 
 
+def test_counted_late_deliveries_break_above_one_percent_and_a_few() -> None:
+    ticks = _fleet(3)
+    assert _judge(ticks, delivery=[Span(4.5, 5.5, 50.0, 300, late=3)])["valid"]  # 1 %: at it
+    assert _judge(ticks, delivery=[Span(4.5, 5.5, 200.0, 20, late=MIN_EVENTS - 1)])["valid"]
+    v = _judge(ticks, delivery=[Span(4.5, 5.5, 50.0, 300, late=4)])
+    assert [(r["measured"], r["from_s"]) for r in v["reasons"]] == [(50.0, 4.0)]
+
+
 def test_a_saturated_cpu_is_named_only_as_the_cause_of_a_broken_bound() -> None:
     ticks = _fleet(3)
     cpu = [Span(t, t + 1.0, 0.99) for t in range(10)]

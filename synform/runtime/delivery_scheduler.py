@@ -38,17 +38,21 @@ class LatenessLog:
         """Errors added so far (a mark for :meth:`summary_ms`'s ``since``)."""
         return self._n
 
-    def summary_ms(self, since: int = 0) -> dict[str, float | int | None]:
+    def summary_ms(
+        self, since: int = 0, over_s: float | None = None
+    ) -> dict[str, float | int | None]:
         """``n`` and p50/p99/max in ms of the errors added after the first ``since`` (of
-        those still retained); ``n`` counts all of them."""
+        those still retained); ``n`` counts all of them. With ``over_s``, also ``over``:
+        how many of the retained ones exceed it."""
         kept = min(self._n - since, self._buf.size)
         idx = np.arange(self._n - kept, self._n) % self._buf.size
         vals = self._buf[idx] * 1e3
+        over = {} if over_s is None else {"over": int(np.count_nonzero(vals > 1e3 * over_s))}
         if vals.size == 0:
-            return {"n": 0, "p50": None, "p99": None, "max": None}
+            return {"n": 0, "p50": None, "p99": None, "max": None, **over}
         p50, p99 = np.percentile(vals, [50, 99])
         n = self._n - since
-        return {"n": n, "p50": float(p50), "p99": float(p99), "max": float(vals.max())}
+        return {"n": n, "p50": float(p50), "p99": float(p99), "max": float(vals.max()), **over}
 
 
 class DeliveryScheduler:

@@ -41,6 +41,7 @@ from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import usage
 from synform.runtime.transport import Bus, Publisher
 from synform.scenario.schema import Scenario
+from synform.sim_world.validity import Bounds
 
 STATS_PERIOD_S = 1.0
 log = logging.getLogger("synform.emulator")
@@ -94,6 +95,7 @@ class EmulatorRouter:
         # a second, and 200 µs of yielding before each would cost a fifth of a core at N=100.
         self.scheduler = DeliveryScheduler(self._deliver, spin_s=0.0)
         self._window_mark = 0  # deliveries counted at the last periodic stats
+        self._late_s = 1e-3 * Bounds.for_period(scn.period_s).delivery_error_ms_p99
         self._window = self.scheduler.lateness.summary_ms()  # the errors since the one before
         self._scenario_reply = wire.encode_scenario(scn.model_dump(mode="json"), os.getpid())
         self._stats_pub = bus.publisher(
@@ -219,7 +221,7 @@ class EmulatorRouter:
                     self._pose_sub.undeclare()
                 late = self.scheduler.lateness
                 mark, self._window_mark = self._window_mark, late.count
-                self._window = late.summary_ms(since=mark)
+                self._window = late.summary_ms(since=mark, over_s=self._late_s)
                 self._stats_pub.put(self._stats_payload())
         finally:
             self.scheduler.stop()

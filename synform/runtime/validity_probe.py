@@ -46,7 +46,7 @@ class ValidityProbe:
         win = stats.get("lateness_window_ms")
         if start is None or win is None or win["p99"] is None or len(self.delivery) >= MAX_SPANS:
             return
-        self.delivery.append(Span(start, t_s, win["p99"], win["n"]))
+        self.delivery.append(Span(start, t_s, win["p99"], win["n"], win.get("over")))
 
     def tick(self, t_s: float) -> None:
         """Once a period: a CPU reading every ``CPU_EVERY_S``."""

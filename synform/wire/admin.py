@@ -143,9 +143,11 @@ def encode_emulator_stats(stats: dict[str, Any]) -> bytes:
 
 
 def _lateness(late: dict[str, Any]) -> dict[str, Any]:
+    over = {"over": field_int(late, "over")} if "over" in late else {}
     return {
         "n": field_int(late, "n"),
         **{q: field_opt_float(late, q, -1e6, 1e6) for q in ("p50", "p99", "max")},
+        **over,
     }
 
 
@@ -211,6 +213,11 @@ def merge_emulator_stats(by_shard: Mapping[str, dict[str, Any]]) -> dict[str, An
             {
                 "n": sum(x["n"] for x in windows),
                 **{q: worst(q, windows) for q in ("p50", "p99", "max")},
+                **(
+                    {"over": sum(x["over"] for x in windows)}
+                    if all("over" in x for x in windows)
+                    else {}
+                ),
             }
             if windows
             else None
