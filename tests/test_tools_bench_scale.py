@@ -145,9 +145,10 @@ def test_repeated_runs_count_what_held_and_keep_the_worst(monkeypatch) -> None:
     """``--runs``: every run kept; held counted; the worst rates and the fewest links."""
     results = iter([
         {"formation_held": True, "deadline_miss_rate": 0.0, "pose_timeout_rate": 0.01,
-         "link_delivery_rate": 0.99, "usage": {"agent_tick_cpu_ms": {"median": 1.4}}},
+         "link_delivery_rate": 0.99, "usage": {"agent_tick_cpu_ms": {"median": 1.4}},
+         "valid": True, "verdict": "held, valid"},
         {"formation_held": False, "deadline_miss_rate": 0.02, "pose_timeout_rate": None,
-         "link_delivery_rate": 0.5, "usage": None},
+         "link_delivery_rate": 0.5, "usage": None, "valid": False, "verdict": "not held, …"},
     ])  # fmt: skip
     calls = []
 
@@ -165,3 +166,31 @@ def test_repeated_runs_count_what_held_and_keep_the_worst(monkeypatch) -> None:
     assert got["deadline_miss_rate_max"] == 0.02 and got["pose_timeout_rate_max"] == 0.01
     assert got["link_delivery_rate_min"] == 0.5
     assert got["agent_tick_cpu_ms_median"] == [1.4, None]
+    assert got["valid_runs"] == 1 and got["verdicts"] == ["held, valid", "not held, …"]
+
+
+def test_an_invalid_run_says_why_and_a_failed_one_is_a_result() -> None:
+    robot = {"ticks": 100, "leader": None, "counters": {}, "steady_rms_m": None}
+    robot |= {"final_error_m": None}
+    loop = {"deadline_misses": 0, "skipped_ticks": 0, "loop_jitter_ms": {"p99": 1.0}}
+    loop |= {"tick_ms": {"p99": 1.0}, "pose_rtt_ms": {"p99": None}}
+    reason = {"what": "instants without their pose", "measured": 0.49, "bound": 0.01,
+              "from_s": 0.0, "to_s": 40.0}  # fmt: skip
+    validity = {"valid": False, "reasons": [reason], "affected_fraction": 1.0, "causes": []}
+    metrics = {
+        "robots": {"leader": robot}, "runtime": {"leader": loop, "world": {"cpu_pct": 3.0}},
+        "links": {}, "duration_s": 40.0, "period_s": 0.1, "all_settled": True,
+        "formation_settle_time_s": 0.0, "settle_threshold_m": 0.2, "teardown": {"roles": {}},
+        "validity": validity,
+    }  # fmt: skip
+    got = summarize_run(metrics, 1)
+    assert got["valid"] is False and got["formation_held"] is True
+    assert got["verdict"] == "held, invalid because 49 % of instants without their pose (0–40 s)"
+    metrics["validity"] = {**validity, "valid": True, "reasons": []}
+    assert summarize_run(metrics, 1)["verdict"] == "held, valid"
+    failed = bench_scale._failed(1, ["synform up: f57 (pid 9) exited with code 1", ""])
+    assert failed["formation_held"] is False and failed["valid"] is False
+    assert failed["verdict"] == (
+        "not held, invalid because synform up failed (exit 1): "
+        "synform up: f57 (pid 9) exited with code 1"
+    )

@@ -8,7 +8,11 @@ over the same window from ``/proc/stat``; at the end the world's metrics JSON gi
 deadline misses, loop jitter, formation errors and the emulator's per-link counters.
 
 The formation *held* when every follower settled (its ground-truth formation error stays
-below the scenario's ``settle_threshold_m``, 0.2 m, to the end of the run).
+below the scenario's ``settle_threshold_m``, 0.2 m, to the end of the run). Every result
+also says whether the run was valid (docs/validity.md) and, in ``verdict``, one line:
+"held", or "not held, invalid because …". A fleet too big for the machine is a result
+(exit 0), not a crash: a run whose ``up`` failed before the world's metrics is "not held,
+invalid because synform up failed: …" with the tail of its log.
 """
 
 from __future__ import annotations
@@ -27,8 +31,10 @@ from typing import Any
 import numpy as np
 
 from synform import assembly
+from synform.runtime.capacity import cores_needed, usable_cores
 from synform.runtime.transport import free_endpoint
 from synform.scenario.loading import scenario_from_dict
+from synform.sim_world.validity import verdict_line
 from synform.tools import formation_gen
 
 UP_READY = "all processes up ("
@@ -178,7 +184,16 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
     due = len(followers) * periods  # one state per link and period
     carried = delivered / due if due else None
     silent = sorted(set(robots) - set(agents))
+    held = (
+        bool(metrics["all_settled"])
+        and not silent
+        and (carried is None or carried >= LINKS_CARRIED_MIN)
+    )
+    validity = metrics.get("validity")
     return {
+        "verdict": _verdict(held, validity, n_agents),
+        "valid": None if validity is None else validity["valid"],
+        "validity": validity,
         "agents_reporting": len(agents),
         "agents_silent": silent,
         "ticks": ticks,
@@ -206,15 +221,34 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
         # A formation whose agents did not all report, or whose links did not carry their
         # states, is not shown to hold: robots that never moved sit in their start slots,
         # settled, and a fleet still starting up looks the same.
-        "formation_held": bool(metrics["all_settled"])
-        and not silent
-        and (carried is None or carried >= LINKS_CARRIED_MIN),
+        "formation_held": held,
         "formation_settle_time_s": metrics["formation_settle_time_s"],
         "formation_error_steady_rms_m_max": max(steady) if steady else None,
         "formation_error_final_m_max": max(final) if final else None,
         "settle_threshold_m": metrics["settle_threshold_m"],
         # SIGTERM to exit per role, after the run (``synform up``'s teardown).
         "stop_s": metrics["teardown"]["roles"],
+    }
+
+
+def _verdict(held: bool, validity: dict | None, n_agents: int) -> str:
+    """ "held" (and whether validly), or "not held, invalid because …"."""
+    if validity is None:
+        return "held" if held else "not held"
+    if validity["valid"]:
+        return f"{'held' if held else 'not held'}, valid"
+    because = verdict_line(validity, n_agents).split(": ", 1)[-1]
+    return f"{'held' if held else 'not held'}, invalid because {because}"
+
+
+def _failed(rc: int | None, tail: list[str]) -> dict:
+    """The summary of a run whose world wrote no metrics (``up`` failed first)."""
+    last = next((line for line in reversed(tail) if line.strip()), "no output")
+    return {
+        "verdict": f"not held, invalid because synform up failed (exit {rc}): {last.strip()}",
+        "valid": False,
+        "validity": None,
+        "formation_held": False,
     }
 
 
@@ -270,9 +304,8 @@ def run(
             watcher.join()
         wall_s = time.monotonic() - started
         tail = watcher.tail[-8:]
-        if not metrics_path.exists():
-            raise RuntimeError(f"synform up exited with code {rc}:\n" + "\n".join(tail))
-        metrics = json.loads(metrics_path.read_text())  # a run the world finished counts
+        # A run the world finished counts; one that failed before is a result too.
+        metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
     agents = list(scn.robots)
     depth = max(len(scn.chain(r)) for r in agents)
     rhos = [r.rho_m for r in scn.robots.values() if r.rho_m is not None]
@@ -283,7 +316,9 @@ def run(
         "tree_depth": depth,
         "rho_m_max": max(rhos) if rhos else None,
         "links": len(scn.links),
-        **summarize_run(metrics, n_agents),
+        "cores_needed": cores_needed(n_agents, scn.period_s),  # before the run, estimated
+        "usable_cores": usable_cores(),
+        **(summarize_run(metrics, n_agents) if metrics is not None else _failed(rc, tail)),
         "startup_s": None if watcher.ready_at is None else watcher.ready_at - started,
         "wall_s": wall_s,
         "up_exit_code": rc,  # non-zero: a process failed beside the world's finished run
@@ -315,6 +350,8 @@ def run_repeated(
         "agents": n_agents,
         "runs_n": n_runs,
         "held_runs": sum(bool(r["formation_held"]) for r in runs),
+        "valid_runs": sum(bool(r["valid"]) for r in runs),
+        "verdicts": [r["verdict"] for r in runs],
         "deadline_miss_rate_max": worst("deadline_miss_rate", max),
         "pose_timeout_rate_max": worst("pose_timeout_rate", max),
         "link_delivery_rate_min": worst("link_delivery_rate", min),
