@@ -11,6 +11,7 @@ from synform.cli.common import config_errors, console, fail, file_option, load, 
 from synform.cli.runtime_common import EXIT_RUNTIME
 from synform.observe.run_folder import write_json
 from synform.tools import formation_gen
+from synform.tools.bench import capacity as bench_capacity
 from synform.tools.bench import emulator as bench_emulator
 from synform.tools.bench import mpc as bench_mpc
 from synform.tools.bench import scale as bench_scale
@@ -176,6 +177,74 @@ def scale(
                 )
         except RuntimeError as exc:
             fail(str(exc), EXIT_RUNTIME)
+    _emit(result, json_path)
+
+
+@bench.command("capacity")
+@click.option(
+    "--period",
+    "period_s",
+    type=click.FloatRange(0.01, 1.0),
+    default=0.1,
+    show_default=True,
+    help="Sampling period δ of the generated formations [s].",
+)
+@click.option(
+    "--scenario-template",
+    "template",
+    type=click.Choice(bench_capacity.TEMPLATES),
+    default="tree",
+    show_default=True,
+    help="The generated formation (a balanced tree, as bench scale's).",
+)
+@click.option("--min", "lo", type=click.IntRange(1, formation_gen.MAX_ROBOTS), default=2,
+              show_default=True, help="Smallest N to try.")  # fmt: skip
+@click.option("--max", "hi", type=click.IntRange(1, formation_gen.MAX_ROBOTS), default=200,
+              show_default=True, help="Largest N to try.")  # fmt: skip
+@click.option(
+    "--duration",
+    "duration_s",
+    type=click.FloatRange(min=2.0),
+    default=20.0,
+    show_default=True,
+    help="Seconds of true time of each short run.",
+)
+@click.option(
+    "--confirm-duration",
+    "confirm_s",
+    type=click.FloatRange(min=2.0),
+    default=40.0,
+    show_default=True,
+    help="Seconds of true time of the confirming run.",
+)
+@click.option(
+    "--max-runs",
+    type=click.IntRange(1, 20),
+    default=5,
+    show_default=True,
+    help="Short runs at most (then at most two confirming ones).",
+)
+@json_option
+def capacity(
+    period_s: float,
+    template: str,
+    lo: int,
+    hi: int,
+    duration_s: float,
+    confirm_s: float,
+    max_runs: int,
+    json_path: Path | None,
+) -> None:
+    """The largest fleet this machine runs validly in real time (max_robots; docs/
+    validity.md), by a bounded search over N, with the per-robot CPU of agents, world and
+    emulator. It fills the machine: run it on a quiet one."""
+    if lo > hi:
+        fail(f"--min {lo} is above --max {hi}")
+    with console.status("capacity") as status:
+        result = bench_capacity.search(
+            lo, hi, period_s, duration_s, confirm_s, max_runs, template,
+            progress=lambda what: status.update(f"capacity: {what}"),
+        )  # fmt: skip
     _emit(result, json_path)
 
 

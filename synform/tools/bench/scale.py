@@ -259,9 +259,14 @@ def run(
     spacing_m: float = 2.0,
     start_timeout_s: float = 300.0,
     progress: Callable[[str], None] | None = None,
+    period_s: float | None = None,
 ) -> dict:
+    """One run of the tree of ``n_agents`` (at ``period_s``, default the generator's)."""
     say = progress or (lambda _: None)
     raw = formation_gen.tree_scenario(n_agents, branching, spacing_m, duration_s)
+    if period_s is not None:  # the links' whole-period delays stay within the bound told
+        steps = raw["network"]["delay"]["max_steps"]
+        raw["period_s"], raw["network"]["dmax_s"] = period_s, steps * period_s
     scn = scenario_from_dict(raw)  # the generator's output is validated like a file
     load = Path("/proc/loadavg").read_text().split()[:3]
     say("solver cache")
