@@ -5,6 +5,7 @@ its own robots (``synform.assembly.shards``)."""
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import click
@@ -14,7 +15,7 @@ from synform.assembly.shards import ShardError, parse_shard
 from synform.cli.common import EXIT_CONFIG, config_errors, fail, load, set_option
 from synform.cli.runtime_common import runtime_errors, secrets_option, setup_logging
 from synform.runtime.connect import process_overlay
-from synform.runtime.emulator_router import EmulatorRouter
+from synform.runtime.emulator_router import STALL_ENV, EmulatorRouter, parse_stall
 from synform.runtime.realtime import die_with_parent, stop_on_signals, tune_process
 from synform.runtime.transport import DEFAULT_ENDPOINT, Bus, check_endpoint
 from synform.security.acl import ROUTER
@@ -79,10 +80,16 @@ def emulator(
         check_router_overlay(scn, overlay, secrets_dir)
         if count > 1:
             overlay = shard_overlay(overlay, index)
+    stall = None
+    if STALL_ENV in os.environ:
+        try:
+            stall = parse_stall(os.environ[STALL_ENV])
+        except ValueError as exc:
+            fail(str(exc), EXIT_CONFIG)
     stop = stop_on_signals()
     listen = [check_endpoint(e) for e in endpoints or (DEFAULT_ENDPOINT,)]
     with Bus.router(listen, overlay, [check_endpoint(e) for e in peers]) as bus:
-        router = EmulatorRouter(bus, scn, shard=(index, count))
+        router = EmulatorRouter(bus, scn, shard=(index, count), stall=stall)
         log.info(
             "listening on %s%s: fleet %s, %d of %d links, %s",
             ", ".join(listen),

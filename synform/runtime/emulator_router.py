@@ -44,7 +44,21 @@ from synform.scenario.schema import Scenario
 from synform.sim_world.validity import Bounds
 
 STATS_PERIOD_S = 1.0
+# Test-only: "AT_S:FOR_S" stalls the delivery thread once, FOR_S at AT_S of the run's time,
+# as a starved process would (docs/validity.md; tests/test_runtime_validity.py).
+STALL_ENV = "SYNFORM_TEST_EMULATOR_STALL"
 log = logging.getLogger("synform.emulator")
+
+
+def parse_stall(text: str) -> tuple[float, float]:
+    """``AT_S:FOR_S`` of :data:`STALL_ENV`; ValueError naming it if malformed."""
+    try:
+        at_s, for_s = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"{STALL_ENV}: expected AT_S:FOR_S, got {text!r}") from None
+    if not (at_s >= 0 and 0 < for_s <= 60):
+        raise ValueError(f"{STALL_ENV}: expected AT_S >= 0 and 0 < FOR_S <= 60, got {text!r}")
+    return at_s, for_s
 
 
 def ask_faults(bus: Bus, fleet: str, words: list[str], timeout_s: float) -> list[dict]:
@@ -68,10 +82,17 @@ class _Route:
 
 class EmulatorRouter:
     def __init__(
-        self, bus: Bus, scn: Scenario, seed: int | None = None, shard: tuple[int, int] = (1, 1)
+        self,
+        bus: Bus,
+        scn: Scenario,
+        seed: int | None = None,
+        shard: tuple[int, int] = (1, 1),
+        stall: tuple[float, float] | None = None,
     ) -> None:
         """``shard``: ``(I, N)``, this router's place in a mesh of ``N`` emulator routers
-        (``synform.assembly.shards``): it delays only the links into its own robots."""
+        (``synform.assembly.shards``): it delays only the links into its own robots.
+        ``stall``: test-only, see :data:`STALL_ENV`."""
+        self._stall = stall
         self.bus = bus
         self.scn = scn
         self.seed = scn.seed if seed is None else seed
@@ -149,6 +170,10 @@ class EmulatorRouter:
                 route.refused += 1
 
     def _deliver(self, route: _Route, payload: bytes) -> None:
+        if self._stall is not None and self._started and self._now_s() >= self._stall[0]:
+            (at_s, for_s), self._stall = self._stall, None
+            log.warning("test stall: deliveries held %.2f s from %.2f s", for_s, at_s)
+            time.sleep(for_s)
         route.out.put(payload)
         route.relayed += 1
 
