@@ -16,12 +16,20 @@ import time
 import uuid
 from pathlib import Path
 
+from synform.observe.summary import invalid_banner
+
 MARK_ENV = "SYNFORM_TEST_MARK"
 WAIT_S = 60.0  # how long a test waits for a condition that normally holds within seconds
 
 
 def synform(*args: str) -> list[str]:
     return [sys.executable, "-m", "synform.cli.main", *args]
+
+
+def run_verdict(metrics: dict) -> str:
+    """A run's own verdict (docs/validity.md), for a failure's message: on a loaded machine
+    it names what the machine broke instead of leaving a tolerance to explain itself."""
+    return invalid_banner(metrics) or "run valid"
 
 
 def marked_pids(mark: str) -> list[int]:

@@ -38,7 +38,7 @@ import json
 from pathlib import Path
 
 import pytest
-from runtime_procs import run_to_end, synform
+from runtime_procs import run_to_end, run_verdict, synform
 from syn_bounds import instants_for
 
 from synform.runtime.transport import free_endpoint
@@ -134,7 +134,7 @@ def test_a_killed_agent_restarts_with_a_new_epoch_and_the_formation_recovers(
     _, _, m, run, _ = chaos_run
     f = _fault(m, "kill", target)
     assert f["recovery_s"] is not None, f
-    assert f["recovery_s"] <= kill_bound_s(m["chaos"], f), f
+    assert f["recovery_s"] <= kill_bound_s(m["chaos"], f), (f, run_verdict(m))
     follower = "f2" if target == "f1" else "f1"
     assert m["robots"][follower]["counters"]["epoch_change"] >= 1
     # Safe stop, end to end: while its leader is gone the follower brakes on stale data,
@@ -150,7 +150,10 @@ def test_a_killed_agent_restarts_with_a_new_epoch_and_the_formation_recovers(
 def test_a_restarted_emulator_is_rejoined_by_every_client(chaos_run) -> None:
     _, _, m, _, _ = chaos_run
     f = _fault(m, "kill", "emulator")
-    assert f["recovery_s"] is not None and f["recovery_s"] <= kill_bound_s(m["chaos"], f), f
+    assert f["recovery_s"] is not None and f["recovery_s"] <= kill_bound_s(m["chaos"], f), (
+        f,
+        run_verdict(m),
+    )
     # After the restart every link delivers again (counters of the new emulator).
     links = m["links"]
     assert links and all(c.get("delivered", 0) > 0 for c in links.values()), links
@@ -168,7 +171,10 @@ def test_a_clock_step_keeps_the_loop_on_its_oscillator(chaos_run) -> None:
     period_s = TRIO.period_s
     for rid, step_s in (("f1", 5.0), ("f2", -5.0)):
         f = _fault(m, "clock", rid)
-        assert f["recovery_s"] is not None and f["recovery_s"] <= calm_bound_s(f), f
+        assert f["recovery_s"] is not None and f["recovery_s"] <= calm_bound_s(f), (
+            f,
+            run_verdict(m),
+        )
         ticks = [t for t in _ticks(run, rid) if t["jitter_ms"]]  # its report arrived
         at = next(i for i, t in enumerate(ticks) if float(t["t_true_s"]) >= f["t_s"])
         before, after = ticks[at - 20 : at - 1], ticks[at + 2 : at + 40]
@@ -188,7 +194,7 @@ def test_a_clock_step_keeps_the_loop_on_its_oscillator(chaos_run) -> None:
 def test_a_garbage_flood_is_counted_and_the_formation_holds(chaos_run) -> None:
     _, _, m, _, _ = chaos_run
     f = _fault(m, "flood", "*")
-    assert f["recovery_s"] is not None and f["recovery_s"] <= calm_bound_s(f), f
+    assert f["recovery_s"] is not None and f["recovery_s"] <= calm_bound_s(f), (f, run_verdict(m))
     drops = m["runtime"]["world"]["drops"]
     for reason in ("cmd_malformed", "telemetry_malformed", "chaos_event_malformed"):
         assert drops.get(reason, 0) > 0, drops

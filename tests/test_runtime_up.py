@@ -37,7 +37,7 @@ from pathlib import Path
 
 import pytest
 from doc_keys import check_metrics_keys
-from runtime_procs import synform
+from runtime_procs import run_verdict, synform
 
 from synform.observe.run_folder import read_world, write_run
 from synform.runtime.transport import free_endpoint
@@ -116,7 +116,7 @@ def test_paper_4_3_through_up_settles_and_agrees_with_sim(
         assert m["sync_time_s"] is not None and r["sync_time_s"] is not None
         if on_time(got):
             assert m["steady_rms_m"] == pytest.approx(r["steady_rms_m"], abs=0.02), rid
-        assert m["steady_rms_m"] < scn.settle_threshold_m, (rid, _timing(got))
+        assert m["steady_rms_m"] < scn.settle_threshold_m, (rid, _timing(got), run_verdict(got))
     w_up, w_sim = read_world(out), read_world(tmp_path / "sim")
     for c in ("leader_x", "leader_y"):
         assert w_up[c][-1] == pytest.approx(w_sim[c][-1], abs=0.05)
@@ -167,7 +167,7 @@ def test_the_slot_reference_holds_every_slot_on_a_curve_through_up(procs, tmp_pa
             bound = ref["robots"][rid]["steady_rms_m"] + timing_m + CURVE_MARGIN_M
         else:
             bound = scn.settle_threshold_m
-        assert m["steady_rms_m"] <= bound, (rid, bound)
+        assert m["steady_rms_m"] <= bound, (rid, bound, run_verdict(got))
 
 
 def _phase_error_rms_m(run: Path, rid: str, from_s: float) -> float:
