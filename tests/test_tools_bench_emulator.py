@@ -23,7 +23,7 @@ def test_bench_emulator_writes_json(tmp_path: Path, shards: int) -> None:
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     got = json.loads(out.read_text())
-    (sched,), (router,) = got["scheduler"], got["router"]
+    (sched,), (router,), (relay,) = got["scheduler"], got["router"], got["relay"]
     assert sched["rate_hz"] == router["rate_hz"] == 500.0
     assert sched["delivered"] == router["sent"] == 150
     assert router["received"] == 150 and router["refused"] == 0
@@ -31,5 +31,10 @@ def test_bench_emulator_writes_json(tmp_path: Path, shards: int) -> None:
     assert {"p50_ms", "p99_ms", "max_ms"} <= set(router["end_to_end_error_ms"])
     assert sched["delivery_error_ms"]["p99"] is not None
     assert router["shards"] == shards  # with 2: 250 msg/s on each shard's own link
+    # The first second is all of this 0.3 s run; the bare relay beside it (the floor).
+    first = router["end_to_end_error_ms_first_second"]
+    assert first["n"] == 150 and router["end_to_end_error_ms_after_first_second"] is None
+    assert relay["sent"] == relay["received"] == 150
+    assert relay["end_to_end_error_ms_first_second"]["n"] == 150
     if shards > 1:
         assert sorted(router["per_shard"]) == ["1/2", "2/2"]

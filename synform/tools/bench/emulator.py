@@ -13,6 +13,12 @@ Two measurements per rate:
   -- arrival here minus (send time + delay), which adds both loopback hops; and the
   rates sent and received.
 
+The end-to-end error is also split by send time: the first second (routes being set up:
+where most of it was seen) and after it. Beside each router run, ``relay``: the same
+sender and receiver through a bare Zenoh relay (``synform.tools.bench.bare_relay``, a
+router-mode session republishing each sample from its callback, no synform code, no
+delay): the floor of two hops of Zenoh's Python path on this machine.
+
 With ``shards`` = S > 1 the router is a mesh of S ``synform emulator --shard i/S``
 processes and the formation a star of S followers, follower ``f<i>`` on shard i (each
 link owned by its own shard). ``tx/leader`` is published at shard 1 at rate / S, so the
@@ -42,6 +48,7 @@ from synform.runtime.connect import fetch_scenario
 from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import sleep_until, tune_process
 from synform.runtime.transport import Bus, free_endpoints
+from synform.tools.bench import bare_relay
 from synform.tools.bench.stats import summary_ms
 
 PAYLOAD_BYTES = 200  # about a state message with a short trajectory
@@ -167,16 +174,11 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 
     with lock:
         rows = sorted(got)
     sent = round(rate_hz / shards * duration_s) * shards  # deliveries due
-    errors_ms = [(t - _HEAD.unpack_from(p)[1] - delay_s) * 1e3 for t, p in rows]
-    span_s = rows[-1][0] - rows[0][0] if len(rows) > 1 else 0.0
     out = {
         "rate_hz": rate_hz,
         "shards": shards,
         "sent": sent,
-        "received": len(rows),
-        "sent_per_s": sent / wall_s,
-        "received_per_s": (len(rows) - 1) / span_s if span_s > 0 else None,
-        "end_to_end_error_ms": summary_ms(errors_ms) if errors_ms else None,
+        **_received(rows, sent, wall_s, delay_s),
         "delivery_error_ms": stats["lateness_ms"] if stats else None,
     }
     if stats is not None:
@@ -185,6 +187,68 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 
         if shards > 1:
             out["per_shard"] = stats["shards"]
     return out
+
+
+def _received(rows: list[tuple[float, bytes]], sent: int, wall_s: float, delay_s: float) -> dict:
+    """What a client received: counts, rates and its end-to-end error (arrival minus send
+    time minus the delay), overall and for messages sent in the first second and after."""
+    span_s = rows[-1][0] - rows[0][0] if len(rows) > 1 else 0.0
+    sends = [_HEAD.unpack_from(p)[1] for _, p in rows]
+    errors_ms = [(t - s - delay_s) * 1e3 for (t, _), s in zip(rows, sends, strict=True)]
+    first = min(sends, default=0.0) + 1.0
+    parts = {
+        "first_second": [e for e, s in zip(errors_ms, sends, strict=True) if s < first],
+        "after_first_second": [e for e, s in zip(errors_ms, sends, strict=True) if s >= first],
+    }
+    return {
+        "received": len(rows),
+        "sent_per_s": sent / wall_s,
+        "received_per_s": (len(rows) - 1) / span_s if span_s > 0 else None,
+        "end_to_end_error_ms": summary_ms(errors_ms) if errors_ms else None,
+        **{f"end_to_end_error_ms_{k}": summary_ms(v) if v else None for k, v in parts.items()},
+    }
+
+
+def relay_run(rate_hz: float, duration_s: float) -> dict:
+    """The same sender and receiver through a bare Zenoh relay (no delay): the floor."""
+    got: list[tuple[float, bytes]] = []
+    lock = threading.Lock()
+
+    def on_rx(key: str, payload: bytes) -> None:
+        now = time.monotonic()
+        with lock:
+            got.append((now, payload))
+
+    pad = os.urandom(PAYLOAD_BYTES - _HEAD.size)
+    fleet = wire.DEFAULT_FLEET
+    (ep,) = free_endpoints(1)
+    key_in, key_out = wire.key_tx(fleet, "leader"), wire.key_rx(fleet, "f1", "leader")
+    cmd = [sys.executable, "-m", "synform.tools.bench.bare_relay", ep, key_in, key_out]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        if proc.stdout.readline().strip() != bare_relay.READY:
+            raise RuntimeError("the bare relay did not start")
+        with Bus.client([ep], timeout_s=30.0) as bus:
+            bus.subscribe(key_out, on_rx)
+            pub = bus.publisher(key_in)
+            time.sleep(0.3)  # the subscription reaches the relay, as in router_run
+            wall_s = _paced(
+                rate_hz, duration_s, lambda k, ideal: pub.put(_HEAD.pack(k, time.monotonic()) + pad)
+            )
+            time.sleep(0.5)
+    finally:
+        if proc.stdin is not None:
+            proc.stdin.close()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    with lock:
+        rows = sorted(got)
+    sent = round(rate_hz * duration_s)
+    return {"rate_hz": rate_hz, "sent": sent, **_received(rows, sent, wall_s, 0.0)}
 
 
 def run(
@@ -204,11 +268,14 @@ def run(
         "load_avg_1min_before": os.getloadavg()[0],
         "scheduler": [],
         "router": [],
+        "relay": [],
     }
     for rate in rates_hz:
         progress(f"scheduler at {rate:g} msg/s")
         result["scheduler"].append(scheduler_run(rate, duration_s, delay_s))
         progress(f"router at {rate:g} msg/s" + (f" over {shards} shards" if shards > 1 else ""))
         result["router"].append(router_run(rate, duration_s, delay_s, shards))
+        progress(f"bare relay at {rate:g} msg/s")
+        result["relay"].append(relay_run(rate, duration_s))
     result["load_avg_1min_after"] = os.getloadavg()[0]
     return result
