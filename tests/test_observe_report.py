@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import html
+import json
 import re
 from pathlib import Path
 
@@ -139,3 +141,28 @@ def test_missing_or_broken_run_folders_exit_2(run_dir: Path, tmp_path: Path) -> 
     _fails([str(broken)], "events.jsonl line 1", "t_s")
     (broken / "events.jsonl").write_bytes((run_dir / "events.jsonl").read_bytes())
     load_run(broken)  # every file restored: the folder reads again
+
+
+def test_a_run_that_judged_itself_invalid_is_marked_on_every_page(
+    run_dir: Path, tmp_path: Path
+) -> None:
+    run = tmp_path / "invalid"
+    run.mkdir()
+    for p in run_dir.rglob("*"):
+        if p.is_file() and "report" not in p.parts:
+            (run / p.relative_to(run_dir)).parent.mkdir(parents=True, exist_ok=True)
+            (run / p.relative_to(run_dir)).write_bytes(p.read_bytes())
+    metrics = json.loads((run / "metrics.json").read_text())
+    reason = {"what": "emulator delivery p99", "measured": 116.0, "bound": 10.0,
+              "from_s": 0.0, "to_s": 2.0}  # fmt: skip
+    metrics["validity"] = {"valid": False, "reasons": [reason], "affected_fraction": 0.2,
+                           "causes": [], "window_s": 2.0}  # fmt: skip
+    (run / "metrics.json").write_text(json.dumps(metrics))
+    line = "run INVALID over 20 % of it: emulator delivery p99 116 ms > 10 ms (0–2 s)"
+    data = load_run(run)
+    for spec in FIGURES:
+        title = spec.draw(data)._suptitle.get_text()
+        assert line in title.replace("\n", " "), spec.name
+    assert html.escape(line) in build_report(run).read_text()
+    valid = load_run(run_dir)  # a sim run has no validity section: no mark
+    assert "INVALID" not in FIGURES[0].draw(valid)._suptitle.get_text()
