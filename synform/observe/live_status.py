@@ -58,7 +58,7 @@ class LiveStatus:
             self._emulator[stats["shard"]] = stats
 
     def verdict(self) -> str | None:
-        """ "run INVALID now: …" while the newest reports or the emulator's last window break
+        """``run INVALID now: …`` while the newest reports or the emulator's last window break
         a bound of docs/validity.md (the world judges the whole run at its end); else None."""
         with self._lock:
             last = dict(self._last)

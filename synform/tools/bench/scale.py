@@ -232,7 +232,7 @@ def summarize_run(metrics: dict, n_agents: int) -> dict:
 
 
 def _verdict(held: bool, validity: dict | None, n_agents: int) -> str:
-    """ "held" (and whether validly), or "not held, invalid because …"."""
+    """``held`` (and whether validly), or ``not held, invalid because …``."""
     if validity is None:
         return "held" if held else "not held"
     if validity["valid"]:
