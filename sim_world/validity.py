@@ -111,6 +111,10 @@ def _unrecorded(rows: Sequence[TickRecord], duration_s: float, period_s: float) 
         yield last.t_true_s + k * period_s
 
 
+def _first_row_from(rows: Sequence[TickRecord], t_s: float, duration_s: float) -> float:
+    return next((r.t_true_s for r in rows if r.t_true_s >= t_s), duration_s)
+
+
 def _down(intervals: Sequence[tuple[float, float]], t: float) -> bool:
     return any(a <= t < b for a, b in intervals)
 
@@ -138,7 +142,9 @@ def windows(
         return out[min(n - 1, int(t // window_s))] if 0 <= t <= duration_s + period_s else None
 
     for rid, rows in ticks.items():
-        gone = down.get(rid, ())
+        # Gone until its agent's first instant back: a restarted process starting up is
+        # the fault's, not the machine's.
+        gone = [(a, _first_row_from(rows, b, duration_s)) for a, b in down.get(rid, ())]
         for t in _unrecorded(rows, duration_s, period_s):
             if (w := at(t)) is not None and not _down(gone, t):
                 w.due += 1

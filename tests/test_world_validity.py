@@ -101,8 +101,9 @@ def test_unrecorded_instants_count_unless_the_agent_was_gone() -> None:
         ("instants without their pose", 4.0)
     ]
     assert v["reasons"][0]["measured"] == pytest.approx(5 / 60)
+    # Gone from 4.05 s; its token back at 4.25 s, its first instant at 4.6 s: a restart.
     events = [{"t_s": 4.05, "event": "robot_lost", "robot": "r0"},
-              {"t_s": 4.65, "event": "robot_alive", "robot": "r0"}]  # fmt: skip
+              {"t_s": 4.25, "event": "robot_alive", "robot": "r0"}]  # fmt: skip
     assert _judge(ticks, down=down_intervals(events, DURATION))["valid"]
 
 
