@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from synform.runtime.capacity import cores_needed, overload_warning
 from synform.tools.bench import capacity
 
 
@@ -56,3 +57,14 @@ def test_bad_arguments_are_one_line_errors() -> None:
         capacity.search(2, 4, template="ring")
     with pytest.raises(ValueError, match="bounds"):
         capacity.search(5, 4)
+
+
+def test_a_fleet_bigger_than_the_machine_is_warned_of_before_it_starts() -> None:
+    assert cores_needed(150, 0.1) == pytest.approx(2.73)
+    assert cores_needed(150, 0.2) == pytest.approx(1.365)  # half the instants, half the CPU
+    assert overload_warning(50, 0.1, cores=2) is None  # 0.91 of 2 cores
+    assert overload_warning(150, 0.1, cores=2) == (
+        "150 robots need ≈ 2.7 cores at 10 Hz; this machine has 2: expect an invalid run, "
+        "or use --emulators/several hosts, or synform sim"
+    )
+    assert overload_warning(150, 0.1, cores=4) is None
