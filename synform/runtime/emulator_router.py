@@ -41,9 +41,24 @@ from synform.runtime.delivery_scheduler import DeliveryScheduler
 from synform.runtime.realtime import usage
 from synform.runtime.transport import Bus, Publisher
 from synform.scenario.schema import Scenario
+from synform.sim_world.validity import Bounds
 
 STATS_PERIOD_S = 1.0
+# Test-only: "AT_S:FOR_S" stalls the delivery thread once, FOR_S at AT_S of the run's time,
+# as a starved process would (docs/validity.md; tests/test_runtime_validity.py).
+STALL_ENV = "SYNFORM_TEST_EMULATOR_STALL"
 log = logging.getLogger("synform.emulator")
+
+
+def parse_stall(text: str) -> tuple[float, float]:
+    """``AT_S:FOR_S`` of :data:`STALL_ENV`; ValueError naming it if malformed."""
+    try:
+        at_s, for_s = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"{STALL_ENV}: expected AT_S:FOR_S, got {text!r}") from None
+    if not (at_s >= 0 and 0 < for_s <= 60):
+        raise ValueError(f"{STALL_ENV}: expected AT_S >= 0 and 0 < FOR_S <= 60, got {text!r}")
+    return at_s, for_s
 
 
 def ask_faults(bus: Bus, fleet: str, words: list[str], timeout_s: float) -> list[dict]:
@@ -67,10 +82,17 @@ class _Route:
 
 class EmulatorRouter:
     def __init__(
-        self, bus: Bus, scn: Scenario, seed: int | None = None, shard: tuple[int, int] = (1, 1)
+        self,
+        bus: Bus,
+        scn: Scenario,
+        seed: int | None = None,
+        shard: tuple[int, int] = (1, 1),
+        stall: tuple[float, float] | None = None,
     ) -> None:
         """``shard``: ``(I, N)``, this router's place in a mesh of ``N`` emulator routers
-        (``synform.assembly.shards``): it delays only the links into its own robots."""
+        (``synform.assembly.shards``): it delays only the links into its own robots.
+        ``stall``: test-only, see :data:`STALL_ENV`."""
+        self._stall = stall
         self.bus = bus
         self.scn = scn
         self.seed = scn.seed if seed is None else seed
@@ -93,6 +115,9 @@ class EmulatorRouter:
         # No spinning before each delivery: with N robots there are ~10·N delivery instants
         # a second, and 200 µs of yielding before each would cost a fifth of a core at N=100.
         self.scheduler = DeliveryScheduler(self._deliver, spin_s=0.0)
+        self._window_mark = 0  # deliveries counted at the last periodic stats
+        self._late_s = 1e-3 * Bounds.for_period(scn.period_s).delivery_error_ms_p99
+        self._window = self.scheduler.lateness.summary_ms()  # the errors since the one before
         self._scenario_reply = wire.encode_scenario(scn.model_dump(mode="json"), os.getpid())
         self._stats_pub = bus.publisher(
             wire.key_emulator_stats(fleet), express=False, droppable=True
@@ -145,6 +170,10 @@ class EmulatorRouter:
                 route.refused += 1
 
     def _deliver(self, route: _Route, payload: bytes) -> None:
+        if self._stall is not None and self._started and self._now_s() >= self._stall[0]:
+            (at_s, for_s), self._stall = self._stall, None
+            log.warning("test stall: deliveries held %.2f s from %.2f s", for_s, at_s)
+            time.sleep(for_s)
         route.out.put(payload)
         route.relayed += 1
 
@@ -198,6 +227,9 @@ class EmulatorRouter:
             "unknown_sender": 0,
             "pending": self.scheduler.pending,
             "lateness_ms": self.scheduler.lateness.summary_ms(),
+            # Since the previous periodic stats: the world judges the run's validity per
+            # window from it (docs/validity.md).
+            "lateness_window_ms": self._window,
             "fault_commands": dict(self.fault_commands),
             "shard": wire.shard_text(*self.shard),
         }
@@ -212,6 +244,9 @@ class EmulatorRouter:
             while not stop.wait(STATS_PERIOD_S):
                 if self._started:
                     self._pose_sub.undeclare()
+                late = self.scheduler.lateness
+                mark, self._window_mark = self._window_mark, late.count
+                self._window = late.summary_ms(since=mark, over_s=self._late_s)
                 self._stats_pub.put(self._stats_payload())
         finally:
             self.scheduler.stop()
