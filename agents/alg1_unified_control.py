@@ -11,25 +11,38 @@ predicted trajectory goes out as its message (Fig. 6). With the slot reference t
 taken against the slot's own path, previewed over the horizon from the leader's predicted
 rows (docs/control.md).
 
+The controller and the leader estimator are plugins (``agents.plugin_contract``): the
+built-ins are named ("mpc", "io_linearization"; the five delay modes), a user's come as
+factories the shell resolved from the scenario (``controller_factory``, ``estimator_factory``).
+
 Pure: the caller passes the time, the measured pose and the received messages.
 """
 
 from __future__ import annotations
 
 import math
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from synform.agents.control.avoidance import object_params
-from synform.agents.control.io_linearization import IoLinearizationParams, io_linearization_command
-from synform.agents.control.mpc import MpcController, MpcParams
+from synform.agents.control.io_linearization import IoLinearization, IoLinearizationParams
+from synform.agents.control.mpc import MpcParams
+from synform.agents.control.mpc_plugin import MpcPlugin
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
-from synform.agents.delay.prediction import preview
+from synform.agents.plugin_contract import (
+    Bounds,
+    Controller,
+    ControllerSetup,
+    ControlOutput,
+    ControlView,
+    LeaderEstimator,
+    leader_preview,
+)
 from synform.agents.reference_path import path_pose
-from synform.agents.tracking_error import slot_pose, slot_twists, tracking_error
+from synform.agents.tracking_error import slot_pose, tracking_error
 from synform.messages import Received, Sensed, StateMsg
 from synform.sim_world.unicycle import rollout
 
@@ -43,14 +56,17 @@ class AgentSpec:
     rho_m: float = 0.0
     phi_rad: float = 0.0
     reference: tuple[float, float] = (0.0, 0.0)  # (v_r, ω_r), root only
-    controller: str = "mpc"  # "mpc" | "io_linearization"
-    delay_mode: str = "syn_point"
+    controller: str = "mpc"  # "mpc" | "io_linearization" | a plugin's name (its factory below)
+    delay_mode: str = "syn_point"  # a delay mode (agents.delay) | a plugin's name
     mpc: MpcParams = field(default_factory=MpcParams)
     io: IoLinearizationParams = field(default_factory=IoLinearizationParams)
     delay: DelayParams = field(default_factory=lambda: DelayParams(0, 0, 0.1, 10))
     mpc_compiled: tuple[Any, str] | None = None  # the shell's compiled solver (MpcController)
     slot_blend_mps: float = 0.1  # slot reference: below this forward speed, leader's heading
     radius_m: float = 0.2  # own footprint (the MPC keeps it clear of what it senses)
+    # A plugin's factory with its params bound (the shell resolved it): ``f(setup)``, ``f(delay)``
+    controller_factory: Callable[[ControllerSetup], Controller] | None = None
+    estimator_factory: Callable[[DelayParams], LeaderEstimator] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,7 +81,15 @@ class TickResult:
 
 
 class UnifiedAgent:
-    """The pure core of one robot. One instance per process (or per robot in sim)."""
+    """The pure core of one robot. One instance per process (or per robot in sim).
+
+    It calls its controller only through :class:`~agents.plugin_contract.Controller` and
+    its leader estimator only through :class:`~agents.plugin_contract.LeaderEstimator`. An
+    exception raised by either is this robot's safe stop from then on (it brakes within its
+    bounds and calls neither again); the first traceback is kept in ``plugin_traceback``.
+    A command or plan that is not finite is refused (``solver_failures``): the robot brakes
+    that instant, as it does for a non-finite message.
+    """
 
     def __init__(
         self, spec: AgentSpec, epoch: int = 0, timer: Callable[[], float] | None = None
@@ -73,19 +97,25 @@ class UnifiedAgent:
         """``timer`` (the shell's clock, e.g. ``time.perf_counter``) only measures solves."""
         self.spec = spec
         self.epoch = epoch
-        self._mpc = (
-            MpcController(spec.mpc, timer, spec.mpc_compiled) if spec.controller == "mpc" else None
+        self.controller: Controller = make_controller(spec, timer)
+        self._source: LeaderEstimator | None = (
+            make_estimator(spec) if spec.leader_id is not None else None
         )
-        self._source = (
-            make_leader_source(spec.delay_mode, spec.delay) if spec.leader_id is not None else None
-        )
+        self._bounds = spec_bounds(spec.mpc)
         self.velocity = (0.0, 0.0)  # the command currently applied (v_i, ω_i)
         self._origin: tuple[float, float, float] | None = None  # root: where its path starts
-        self.solver_failures = 0
+        self.solver_failures = 0  # controller outputs refused as not finite
+        self.plugin_errors = 0  # exceptions raised by the controller or the estimator
+        self.plugin_traceback: str | None = None  # the first one's
 
     @property
     def counters(self) -> dict[str, int]:
-        return dict(self._source.counters) if self._source is not None else {}
+        """The estimator's and the controller's counters, and ``plugin_errors`` once non-zero."""
+        out = dict(self._source.counters) if self._source is not None else {}
+        out.update(getattr(self.controller, "counters", {}))
+        if self.plugin_errors:
+            out["plugin_errors"] = self.plugin_errors
+        return out
 
     @property
     def leader_epoch(self) -> int | None:
@@ -95,7 +125,7 @@ class UnifiedAgent:
     @property
     def retired_epochs(self) -> int:
         """Retired leader epochs remembered (bounded by the leader source)."""
-        return self._source.retired if self._source is not None else 0
+        return getattr(self._source, "retired", 0)
 
     def tick(
         self,
@@ -119,28 +149,22 @@ class UnifiedAgent:
         else:
             mine = [r for r in inbox if r.msg.sender == spec.leader_id]
             dropped = len(inbox) - len(mine)
-            assert self._source is not None
-            estimate = self._source.tick(step, local_time_s, mine)
-            leader = estimate.state
+            estimate = self._estimate(step, local_time_s, mine)
+            leader = estimate.state if estimate is not None else None
             rho, phi = spec.rho_m, spec.phi_rad
 
         error = None
         solve_ms = None
-        if leader is None:
+        if leader is None or self.plugin_traceback is not None:
             hold = estimate is not None and estimate.status is Status.HOLD
+            hold = hold and self.plugin_traceback is None
             action = "hold" if hold else "brake"
             commands = self._hold(n) if hold else self._brake(n)
         else:
             action = "control"
-            if self._mpc is not None and spec.mpc.reference == "slot":
-                error, commands, solve_ms = self._track(pose, leader, estimate, rho, phi, sensed)
-            else:
-                leader_pose = (float(leader[0]), float(leader[1]), float(leader[2]))
-                leader_vel = (float(leader[3]), float(leader[4]))
-                error = tracking_error(pose, leader_pose, rho, phi, spec.mpc.d_m)
-                commands, solve_ms = self._control(
-                    pose, leader_pose, leader_vel, error, rho, phi, sensed
-                )
+            view = self._view(step, local_time_s, pose, leader, estimate, rho, phi, sensed)
+            error = view.error
+            commands, solve_ms = self._control(view)
             if commands is None:
                 action, commands = "brake", self._brake(n)
 
@@ -156,46 +180,74 @@ class UnifiedAgent:
         )
         return TickResult(self.velocity, msg, action, error, estimate, solve_ms, dropped)
 
-    def _objects(self, pose, sensed):
-        """The controller's view of what the range sensor sees (``avoidance``); None when
-        it sees nothing, which the controller holds ready (most instants of most robots)."""
-        if not sensed:
-            return None
-        p = self.spec.mpc
-        return object_params(pose, sensed, self.spec.radius_m, p.safety_margin_m, p.avoid_slots)
-
-    def _track(self, pose, leader, estimate, rho, phi, sensed):
-        """The slot reference: the error against the slot's pose and the slot's path over
-        the horizon, from the leader's predicted rows (the root: its constant reference)."""
-        spec, p, d = self.spec, self.spec.mpc, self.spec.delay
+    def _view(self, step, local_time_s, pose, leader, estimate, rho, phi, sensed) -> ControlView:
+        """The controller's view; the error is eq. 10 against the slot the reference sets:
+        eq. 5's pose ("paper"), or the slot's own pose from the leader's rows ("slot")."""
+        spec, p = self.spec, self.spec.mpc
         if estimate is None or estimate.traj is None:
             traj, ahead = leader[None, :], 0.0
         else:
             traj, ahead = estimate.traj, estimate.ahead_steps
-        rows = preview(traj, ahead, p.period_s, p.horizon, d.max_ahead_steps, d.stop_steps)
-        target = slot_pose(tuple(rows[0]), rho, phi, spec.slot_blend_mps)
-        error = tracking_error(pose, target, 0.0, 0.0, p.d_m)
-        twists = slot_twists(rows, rho, phi, p.period_s, spec.slot_blend_mps)
-        assert self._mpc is not None
-        sol = self._mpc.track(error, self.velocity, twists, pose[2], self._objects(pose, sensed))
-        return (error, *self._checked(sol))
+        lead = tuple(leader.tolist())
+        rows = None
+        if p.reference == "slot":
+            rows = leader_preview(traj, ahead, p.period_s, p.horizon, spec.delay)
+            target = slot_pose(tuple(rows[0]), rho, phi, spec.slot_blend_mps)
+            error = tracking_error(pose, target, 0.0, 0.0, p.d_m)
+        else:
+            error = tracking_error(pose, lead[:3], rho, phi, p.d_m)
+        return ControlView(
+            step=step,
+            local_time_s=local_time_s,
+            pose=pose,
+            velocity=self.velocity,
+            leader=lead,
+            rho_m=rho,
+            phi_rad=phi,
+            d_m=p.d_m,
+            error=error,
+            sensed=tuple(sensed),
+            bounds=self._bounds,
+            period_s=p.period_s,
+            horizon=p.horizon,
+            estimate=estimate,
+            _traj=traj,
+            _ahead_steps=ahead,
+            _delay=spec.delay,
+            _rows=rows,
+        )
 
-    def _checked(self, sol):
-        """``(commands, solve_ms)``; commands None (the caller brakes) if not finite."""
-        if not all(math.isfinite(c) for row in sol.commands.tolist() for c in row):
+    def _control(self, view: ControlView) -> tuple[np.ndarray | None, float | None]:
+        """The controller's ``(commands, solve_ms)``; commands None (the caller brakes) if
+        it raised or its output is not finite."""
+        try:
+            out = self.controller.control(view)
+            commands = _commands(out, view.horizon)
+        except Exception:  # the plugin's fault, whatever it is: this robot stops safely
+            self._plugin_failed("controller")
+            return None, None
+        if not np.isfinite(commands).all():
             self.solver_failures += 1
-            return None, sol.solve_ms
-        return sol.commands, sol.solve_ms
+            return None, out.solve_ms
+        return commands, out.solve_ms
 
-    def _control(self, pose, leader_pose, leader_vel, error, rho, phi, sensed):
-        spec = self.spec
-        if self._mpc is not None:
-            objects = self._objects(pose, sensed)
-            sol = self._mpc.solve(error, self.velocity, leader_vel, rho, phi, pose[2], objects)
-            return self._checked(sol)
-        v, w = io_linearization_command(pose, leader_pose, leader_vel, rho, phi, spec.io)
-        # Eq. 31 has no prediction: assume the command is kept over the horizon.
-        return np.tile([v, w], (spec.mpc.horizon, 1)), None
+    def _estimate(
+        self, step: int, local_time_s: float, mine: list[Received]
+    ) -> LeaderEstimate | None:
+        """The estimator's estimate (None once it has raised: the robot stops safely)."""
+        if self.plugin_traceback is not None:
+            return None
+        assert self._source is not None
+        try:
+            return self._source.tick(step, local_time_s, mine)
+        except Exception:  # the plugin's fault, whatever it is: this robot stops safely
+            self._plugin_failed("leader estimator")
+            return None
+
+    def _plugin_failed(self, role: str) -> None:
+        self.plugin_errors += 1
+        if self.plugin_traceback is None:
+            self.plugin_traceback = f"{self.spec.robot_id}'s {role}: {traceback.format_exc()}"
 
     def tick_without_pose(
         self, step: int, local_time_s: float, inbox: Sequence[Received] = (), brake: bool = True
@@ -207,7 +259,7 @@ class UnifiedAgent:
         estimate = None
         if self._source is not None:
             mine = [r for r in inbox if r.msg.sender == self.spec.leader_id]
-            estimate = self._source.tick(step, local_time_s, mine)
+            estimate = self._estimate(step, local_time_s, mine)
         if brake:
             v, w = self._brake(1)[0]
             self.velocity = (float(v), float(w))
@@ -227,3 +279,58 @@ class UnifiedAgent:
             w = float(np.sign(w) * max(abs(w) - dw, 0.0))
             out[k] = (v, w)
         return out
+
+
+def spec_bounds(p: MpcParams) -> Bounds:
+    return Bounds(p.v_max_mps, p.w_max_radps, p.a_v_max_mps2, p.a_w_max_radps2)
+
+
+def controller_setup(spec: AgentSpec, timer: Callable[[], float] | None = None) -> ControllerSetup:
+    """What ``spec``'s controller is built with."""
+    p = spec.mpc
+    return ControllerSetup(
+        robot_id=spec.robot_id,
+        leader_id=spec.leader_id,
+        rho_m=spec.rho_m,
+        phi_rad=spec.phi_rad,
+        period_s=p.period_s,
+        horizon=p.horizon,
+        d_m=p.d_m,
+        bounds=spec_bounds(p),
+        radius_m=spec.radius_m,
+        reference=p.reference,
+        timer=timer,
+    )
+
+
+def make_controller(spec: AgentSpec, timer: Callable[[], float] | None = None) -> Controller:
+    """``spec``'s controller: its plugin factory's, or a built-in by name."""
+    setup = controller_setup(spec, timer)
+    if spec.controller_factory is not None:
+        return spec.controller_factory(setup)
+    if spec.controller == "mpc":
+        return MpcPlugin(setup, spec.mpc, spec.mpc_compiled, spec.slot_blend_mps)
+    if spec.controller == "io_linearization":
+        return IoLinearization(setup, spec.io.k1, spec.io.k2)
+    raise ValueError(f"controller: unknown controller {spec.controller!r} and no factory")
+
+
+def make_estimator(spec: AgentSpec) -> LeaderEstimator:
+    """``spec``'s leader estimator: its plugin factory's, or a delay mode by name."""
+    if spec.estimator_factory is not None:
+        return spec.estimator_factory(spec.delay)
+    return make_leader_source(spec.delay_mode, spec.delay)
+
+
+def _commands(out: ControlOutput, horizon: int) -> np.ndarray:
+    """(N, 2) commands from a controller's output: its plan, or its command held (the
+    default prediction). A malformed output raises, as the plugin's error."""
+    v, w = (float(c) for c in out.command)
+    if out.plan is None:
+        return np.tile([v, w], (horizon, 1))
+    plan = np.asarray(out.plan, dtype=float)
+    if plan.shape != (horizon, 2):
+        raise ValueError(f"plan: shape {plan.shape}, expected ({horizon}, 2)")
+    if not (plan[0, 0] == v and plan[0, 1] == w) and np.isfinite(plan[0]).all():
+        raise ValueError(f"plan: row 0 {plan[0].tolist()} is not the command {[v, w]}")
+    return plan

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from synform.agents.plugin_contract import ControllerSetup, ControlOutput, ControlView
+
 
 @dataclass(frozen=True)
 class IoLinearizationParams:
@@ -48,3 +50,20 @@ def io_linearization_command(
         - rho_d * s_phi * w_j * s_ij
     ) / (rho_d * c_phi)
     return v_i, w_i
+
+
+class IoLinearization:
+    """Eq. 31 as a controller (``agents.plugin_contract``): it predicts nothing, so its
+    followers get the default prediction, its command held over the horizon."""
+
+    def __init__(self, setup: ControllerSetup, k1: float = 1.0, k2: float = 1.0) -> None:
+        if setup.leader_id is None:
+            raise ValueError("io_linearization (eq. 31) is for followers; the root needs mpc")
+        self.params = IoLinearizationParams(k1=k1, k2=k2)
+
+    def control(self, view: ControlView) -> ControlOutput:
+        lead = view.leader
+        v, w = io_linearization_command(
+            view.pose, lead[:3], lead[3:], view.rho_m, view.phi_rad, self.params
+        )
+        return ControlOutput((v, w))

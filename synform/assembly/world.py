@@ -24,7 +24,7 @@ def run_spec(scn: Scenario, duration_s: float | None = None) -> RunSpec:
             delay_mode=r.delay_mode,
             radius_m=r.radius_m,
             sensing_range_m=r.sensing_range_m,
-            senses=r.controller == "mpc" and scn.controller.avoid_slots > 0,
+            senses=r.controller != "io_linearization" and scn.controller.avoid_slots > 0,
             limits=(
                 (scn.controller.v_max_mps, scn.controller.w_max_radps)
                 if r.actuator == "saturate"

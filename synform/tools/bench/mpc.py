@@ -68,7 +68,7 @@ def _closed_loop(
         world.apply("leader", t, lead.command)
         world.apply("f1", t, res.command)
     return {
-        "backend": agents["f1"]._mpc.backend if agents["f1"]._mpc else "none",
+        "backend": getattr(agents["f1"].controller, "backend", "none"),
         "solve": summary_ms(solve),
         "python_overhead": summary_ms(overhead),
         "poses": np.asarray(poses),
