@@ -133,7 +133,8 @@ class LeaderEstimator(Protocol):
 
 
 CONTROLLER_MEMBERS = ("control",)
-ESTIMATOR_MEMBERS = ("tick", "reset", "counters", "epoch")
+ESTIMATOR_METHODS = ("tick", "reset")  # a class must have these; an instance also:
+ESTIMATOR_MEMBERS = (*ESTIMATOR_METHODS, "counters", "epoch")
 
 
 def missing_members(obj: object, members: Sequence[str]) -> list[str]:

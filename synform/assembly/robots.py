@@ -4,14 +4,17 @@ initial pose.
 
 from __future__ import annotations
 
+import functools
 import math
 
-from synform.agents.alg1_unified_control import AgentSpec
+from synform.agents.alg1_unified_control import AgentSpec, make_controller, make_estimator
 from synform.agents.clock import ClockEvent, SkewedClock
 from synform.agents.control.io_linearization import IoLinearizationParams
 from synform.agents.control.mpc import MpcParams
 from synform.agents.delay import DelayParams
 from synform.assembly.solver_cache import mpc_solver
+from synform.scenario import plugins
+from synform.scenario.fields import ScenarioError
 from synform.scenario.schema import Scenario
 
 
@@ -69,7 +72,42 @@ def agent_spec(scn: Scenario, rid: str) -> AgentSpec:
         mpc_compiled=mpc_solver(mpc_params(scn), scn.controller.codegen)
         if r.controller == "mpc"
         else None,
+        controller_factory=_bound(scn, f"robots.{rid}.controller", r.controller_params),
+        estimator_factory=_bound(scn, f"robots.{rid}.delay_mode", r.delay_params),
     )
+
+
+def _bound(scn: Scenario, field: str, params: dict) -> functools.partial | None:
+    """The plugin named at ``field`` with its params bound (None: a built-in)."""
+    plugin = scn.plugins.get(field)
+    return None if plugin is None else functools.partial(plugin.factory, **params)
+
+
+def check_plugins(scn: Scenario) -> None:
+    """Build every robot's plugins once, so that params a plugin rejects, or an object
+    that does not satisfy its protocol, are a one-line scenario error before a run starts."""
+    for rid in scn.robots:
+        spec = None
+        for key, kind, make in (
+            ("controller", plugins.CONTROLLERS, make_controller),
+            ("delay_mode", plugins.ESTIMATORS, make_estimator),
+        ):
+            plugin = scn.plugins.get(f"robots.{rid}.{key}")
+            if plugin is None:
+                continue
+            spec = spec or agent_spec(scn, rid)
+            params = "controller_params" if key == "controller" else "delay_params"
+            try:
+                built = make(spec)
+            except Exception as exc:  # whatever a user's constructor raises
+                raise ScenarioError(
+                    f"robots.{rid}.{params}: {plugin.name} rejected them "
+                    f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                ) from None
+            try:
+                plugins.check_instance(built, plugin, kind)
+            except ValueError as exc:
+                raise ScenarioError(str(exc)) from None
 
 
 def prebuild_solver(scn: Scenario) -> str | None:

@@ -59,6 +59,7 @@ def agent(
     with bus:
         if rid not in scn.robots:
             fail(f"--robot {rid!r}: not in scenario {scn.name!r} (robots: {', '.join(scn.robots)})")
+        assembly.check_plugins(scn)  # its plugins resolved and built here too (exit 2)
         base = assembly.robot_clock(scn, rid)
         clock = SkewedClock(
             base.offset_s if offset_s is None else offset_s,

@@ -82,4 +82,9 @@ set_option = click.option(
 
 
 def load(scenario: str | None, overrides: tuple[str, ...]) -> Scenario:
-    return load_scenario(resolve_scenario(scenario), list(overrides))
+    """The scenario validated, its plugins resolved and built once (their errors: exit 2)."""
+    from synform.assembly import check_plugins
+
+    scn = load_scenario(resolve_scenario(scenario), list(overrides))
+    check_plugins(scn)
+    return scn

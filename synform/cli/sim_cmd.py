@@ -10,6 +10,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from synform.cli.common import (
     config_errors,
     console,
+    err_console,
     fail,
     file_option,
     load,
@@ -82,6 +83,11 @@ def sim(
             plan=plan,
         )
     metrics = result.metrics
+    for rid, tb in result.plugin_tracebacks.items():  # each robot's first, once: it stopped
+        err_console.print(f"{rid}: a plugin raised; safe stop (plugin_errors)\n{tb}", markup=False)
+    if out_dir is not None and result.plugin_tracebacks:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "plugin_errors.log").write_text("".join(result.plugin_tracebacks.values()))
     console.print(summary_table(metrics))
     links = links_table(metrics["links"])
     if links is not None:

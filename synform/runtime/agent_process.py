@@ -133,6 +133,7 @@ class AgentProcess:
         # (step, pose) the world delivered ahead for that instant
         self._ahead: tuple[int, PoseMsg] | None = None
         self.pose_queries = 0
+        self._plugin_logged = False
         self._asked: int | None = None  # the instant the last command asked the pose of
         fleet = scn.fleet
         self._pose_timeout_s = min(0.02, self.period_s / 2)
@@ -360,6 +361,10 @@ class AgentProcess:
         if it.message is not None and (self._has_followers or self._tx.has_subscribers()):
             self._tx.put(wire.encode_state(it.message))
         self._report(it, jitter_s, woke_s, rtt_ms if pose is not None else None)
+        if self.core.plugin_traceback is not None and not self._plugin_logged:
+            self._plugin_logged = True  # once: the robot stays stopped, the plugin uncalled
+            log.error("%s: a plugin raised; safe stop (plugin_errors)\n%s", self.rid,
+                      self.core.plugin_traceback)  # fmt: skip
 
     def _command(self, step: int, v: float, w: float, next_s: float) -> None:
         """The command of instant ``step``, asking for the pose at ``next_s``."""

@@ -500,6 +500,7 @@ class WorldProcess:
             rec.counters,
             rec.deadline_misses,
         )
+        m["plugins"] = [p.report() for p in scn.plugins.values()]
         duration = self.gt.duration_s
         cpu_s, rss_mb = usage()
         processes: dict[str, int] = {"world": os.getpid()}

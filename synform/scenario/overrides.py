@@ -27,6 +27,18 @@ def toml_value(raw: str) -> Any:
 def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     for item in overrides:
         path, value = parse_override(item)
+        robots = raw.get("robots")
+        # A typo (robots.f9.x) would add a robot, and fail on an unrelated field of it.
+        if (
+            path[0] == "robots"
+            and len(path) > 2
+            and isinstance(robots, dict)
+            and path[1] not in robots
+        ):
+            raise ScenarioError(
+                f"--set {item!r}: {path[1]!r} is not a robot of the scenario "
+                f"(robots: {', '.join(robots)})"
+            )
         node: Any = raw
         for i, part in enumerate(path[:-1]):
             if isinstance(node, list):

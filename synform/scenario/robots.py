@@ -5,7 +5,7 @@ controller (Fig. 5 weights and bounds), delay mode, and the sync mode's clock kn
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     Field,
@@ -51,8 +51,12 @@ class RobotCfg(_Strict):
     rho_m: Positive | None = None  # ρ_d
     phi_deg: Annotated[float, Field(ge=-180.0, le=180.0)] | None = None  # φ_d
     reference: ReferenceCfg | None = None  # root only
-    controller: Literal["mpc", "io_linearization"] = "mpc"
-    delay_mode: Literal["none", "naive", "buffer", "syn_point", "envelope"] = "syn_point"
+    # A built-in ("mpc", "io_linearization"; a delay mode) or a plugin: "module:attr" or an
+    # entry point's name (docs/plugins.md); its params go to the plugin's constructor.
+    controller: Annotated[str, Field(min_length=1, max_length=200)] = "mpc"
+    delay_mode: Annotated[str, Field(min_length=1, max_length=200)] = "syn_point"
+    controller_params: dict[str, Any] = Field(default_factory=dict)
+    delay_params: dict[str, Any] = Field(default_factory=dict)
     clock: ClockCfg = ClockCfg()
     radius_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.2  # footprint disc
     sensing_range_m: Annotated[float, Field(ge=0.0, le=1000.0)] = 4.0  # surface to surface

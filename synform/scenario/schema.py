@@ -9,13 +9,20 @@ from typing import Annotated
 
 from pydantic import (
     Field,
+    PrivateAttr,
+    ValidationInfo,
+    field_validator,
     model_validator,
 )
 
+from synform.agents.delay import DELAY_MODES
 from synform.messages import ID_PATTERN, ROBOT_ID
+from synform.scenario import plugins
 from synform.scenario.fields import Positive, _Strict
 from synform.scenario.network import DelayCfg, LinkSetup, NetworkCfg, bound_problem, pattern_matches
 from synform.scenario.robots import ControllerCfg, ObstacleCfg, RobotCfg, SyncCfg
+
+BUILTIN_CONTROLLERS = ("mpc", "io_linearization")
 
 
 class Scenario(_Strict):
@@ -32,6 +39,19 @@ class Scenario(_Strict):
     sync: SyncCfg = SyncCfg()
     obstacles: tuple[ObstacleCfg, ...] = ()
     robots: dict[str, RobotCfg]
+    # Folders (relative to the scenario's file) put ahead on sys.path for its plugins.
+    plugin_paths: tuple[str, ...] = ()
+    _plugins: dict[str, plugins.Plugin] = PrivateAttr(default_factory=dict)
+
+    @field_validator("plugin_paths")
+    @classmethod
+    def _absolute(cls, v: tuple[str, ...], info: ValidationInfo) -> tuple[str, ...]:
+        return plugins.absolute_paths(v, (info.context or {}).get("base_dir"))
+
+    @property
+    def plugins(self) -> dict[str, plugins.Plugin]:
+        """The resolved plugins by the field that names them (``robots.f1.controller``)."""
+        return self._plugins
 
     # -- derived --------------------------------------------------------------------------
 
@@ -99,6 +119,7 @@ class Scenario(_Strict):
     def _check(self) -> Scenario:
         if not self.robots:
             raise ValueError("robots: at least one robot is needed")
+        self._resolve_plugins()
         for rid, r in self.robots.items():
             where = f"robots.{rid}"
             if not ROBOT_ID.match(rid):
@@ -154,6 +175,27 @@ class Scenario(_Strict):
             )
         self._check_footprints()
         return self
+
+    def _resolve_plugins(self) -> None:
+        """Every robot's controller and delay mode that is not a built-in, resolved once."""
+        plugins.add_paths(self.plugin_paths)
+        for rid, r in self.robots.items():
+            for name, builtin, kind, key in (
+                (r.controller, BUILTIN_CONTROLLERS, plugins.CONTROLLERS, "controller"),
+                (r.delay_mode, DELAY_MODES, plugins.ESTIMATORS, "delay"),
+            ):
+                field = f"robots.{rid}.{'delay_mode' if key == 'delay' else key}"
+                params = r.controller_params if key == "controller" else r.delay_params
+                if name in builtin:
+                    if params:
+                        raise ValueError(
+                            f"robots.{rid}.{key}_params: the built-in {name} takes no params "
+                            "(it is configured by the scenario's tables)"
+                        )
+                    continue
+                if key == "delay" and r.leader is None:
+                    continue  # the root estimates no leader
+                self._plugins[field] = plugins.resolve(name, kind, field, builtin)
 
     def _check_footprints(self) -> None:
         """No robot starts overlapping another robot or an obstacle."""

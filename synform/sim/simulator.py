@@ -60,6 +60,8 @@ class SimResult:
     chaos: list[dict] | None = None  # chaos_event records (start and end), with a plan
     world_drops: dict[str, int] = field(default_factory=dict)
     garbage_accepted: int = 0  # flood payloads a decoder took (the invariants want 0)
+    # robot -> the first traceback of a plugin that raised in it (its safe stop)
+    plugin_tracebacks: dict[str, str] = field(default_factory=dict)
 
     @property
     def metrics(self) -> dict:
@@ -73,6 +75,7 @@ class SimResult:
             self.counters,
         )
         m["links"] = self.links
+        m["plugins"] = [p.report() for p in self.scenario.plugins.values()]
         if self.world_drops:
             m["runtime"] = {"world": {"drops": dict(sorted(self.world_drops.items()))}}
         if self.chaos is not None:
@@ -455,6 +458,10 @@ class _Sim:
             c.setdefault("decode_errors", 0)
             c["solver_failures"] = rb.agent.solver_failures
             counters[rid] = c
+        tracebacks: dict[str, str] = {}
+        for (rid, _), rb in self.incarnations.items():
+            if rb.agent.plugin_traceback is not None:
+                tracebacks.setdefault(rid, rb.agent.plugin_traceback)
         events = sorted(self.events + list(self.spec.fault_windows), key=lambda e: e["t_s"])
         link_stats = {link.name: link.stats.as_dict() for link in self.links.values()}
         spec = self.spec
@@ -462,7 +469,7 @@ class _Sim:
             spec = assembly.run_spec(self.scn, duration_s)
         return SimResult(
             self.scn, spec, self.seed, duration_s, self.ticks, self.samples, counters, events,
-            link_stats, self.chaos, self.world_drops, self.garbage_accepted,
+            link_stats, self.chaos, self.world_drops, self.garbage_accepted, tracebacks,
         )  # fmt: skip
 
 
