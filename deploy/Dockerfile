@@ -34,6 +34,12 @@ COPY configs/ configs/
 # From /, not /src: there, Python would import the source tree instead of the install.
 # `--all` fails unless every bundled scenario that uses the MPC got a compiled solver.
 RUN pip install --no-deps . && cd / && synform build-solver --all
+# PLUGINS: pip requirements of your plugins (docs/plugins.md), e.g. a wheel or a project
+# folder under deploy/plugins/ (the only folder of them the build context lets in), or a
+# package name: `--build-arg PLUGINS=deploy/plugins/my_ctrl-1.0-py3-none-any.whl`.
+ARG PLUGINS=""
+COPY deploy/plugins/ deploy/plugins/
+RUN if [ -n "$PLUGINS" ]; then pip install $PLUGINS; fi
 
 # --- the virtualenvs to ship: no pip, one copy of each shared library --------------------
 FROM builder AS venv

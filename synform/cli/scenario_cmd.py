@@ -20,5 +20,9 @@ def scenario() -> None:
 @config_errors
 def show(name_or_path: str, overrides: tuple[str, ...]) -> None:
     """Print the resolved scenario as JSON: validated, every default filled in -- exactly
-    the body the emulator serves on ``scenario``."""
-    click.echo(json.dumps(load(name_or_path, overrides).model_dump(mode="json"), indent=2))
+    the body the emulator serves on ``scenario``; its plugins, resolved, go to stderr."""
+    scn = load(name_or_path, overrides)
+    click.echo(json.dumps(scn.model_dump(mode="json"), indent=2))
+    for p in scn.plugins.values():
+        dist = f"{p.distribution} {p.version}" if p.distribution else "no distribution"
+        click.echo(f"plugin {p.field} = {p.name}: module {p.module} ({dist})", err=True)

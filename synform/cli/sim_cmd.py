@@ -85,9 +85,6 @@ def sim(
     metrics = result.metrics
     for rid, tb in result.plugin_tracebacks.items():  # each robot's first, once: it stopped
         err_console.print(f"{rid}: a plugin raised; safe stop (plugin_errors)\n{tb}", markup=False)
-    if out_dir is not None and result.plugin_tracebacks:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "plugin_errors.log").write_text("".join(result.plugin_tracebacks.values()))
     console.print(summary_table(metrics))
     links = links_table(metrics["links"])
     if links is not None:
@@ -98,6 +95,8 @@ def sim(
         write_json(json_path, metrics)
     if out_dir is not None:
         write_run(out_dir, scn, metrics, result.ticks, result.samples, result.events)
+        if result.plugin_tracebacks:
+            (out_dir / "plugin_errors.log").write_text("".join(result.plugin_tracebacks.values()))
         console.print(f"run folder: {out_dir}")
     if record_path is not None:
         from synform.observe.recording import (
