@@ -300,3 +300,29 @@ def test_the_tutorial_includes_the_examples_verbatim() -> None:
     doc = (ROOT / "docs" / "plugins.md").read_text()
     for name in ("pd_formation/pd_formation.py", "kalman_leader/kalman_leader.py"):
         assert f"```python\n{(EXAMPLES / name).read_text()}```" in doc, name
+
+
+def test_the_tutorials_sim_commands_run_as_written() -> None:
+    """Its ``sh`` blocks, from the repository root, but those of ``up`` and ``docker``
+    (the real-time tests' and the image build's)."""
+    import sys
+
+    doc = (ROOT / "docs" / "plugins.md").read_text()
+    blocks = [b.split("```", 1)[0] for b in doc.split("```sh\n")[1:]]
+    blocks = [b for b in blocks if "synform up" not in b and "docker" not in b]
+    assert len(blocks) >= 3
+    bin_dir = Path(sys.executable).parent
+    for block in blocks:
+        script = "set -e\n" + block.replace(".venv/bin/", f"{bin_dir}/")
+        out = subprocess.run(
+            ["bash", "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=300
+        )
+        assert out.returncode == 0, (block, out.stderr)
+
+
+def test_the_api_names_its_version_and_every_export() -> None:
+    major, minor, patch = (int(x) for x in api.API_VERSION.split("."))
+    assert major >= 1 and minor >= 0 and patch >= 0
+    assert all(hasattr(api, name) for name in api.__all__)
+    with pytest.raises(ValueError, match="entry point of synform.world_models"):
+        api.resolve("flat", api.WORLD_MODELS, "world.model")

@@ -11,6 +11,7 @@ business (the pure core never imports by name).
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.metadata as md
 import sys
@@ -126,6 +127,7 @@ def check_instance(obj: object, plugin: Plugin, kind: Kind) -> None:
         )
 
 
+@functools.cache
 def _distribution(mod_name: str) -> tuple[str, str] | None:
     """The installed distribution providing top-level package of ``mod_name``, if any."""
     names = md.packages_distributions().get(mod_name.split(".")[0], [])
