@@ -155,9 +155,8 @@ class UnifiedAgent:
 
         error = None
         solve_ms = None
-        if leader is None or self.plugin_traceback is not None:
+        if leader is None or self.plugin_traceback is not None:  # (a failed plugin: no estimate)
             hold = estimate is not None and estimate.status is Status.HOLD
-            hold = hold and self.plugin_traceback is None
             action = "hold" if hold else "brake"
             commands = self._hold(n) if hold else self._brake(n)
         else:
@@ -180,7 +179,17 @@ class UnifiedAgent:
         )
         return TickResult(self.velocity, msg, action, error, estimate, solve_ms, dropped)
 
-    def _view(self, step, local_time_s, pose, leader, estimate, rho, phi, sensed) -> ControlView:
+    def _view(
+        self,
+        step: int,
+        local_time_s: float,
+        pose: tuple[float, float, float],
+        leader: np.ndarray,
+        estimate: LeaderEstimate | None,
+        rho: float,
+        phi: float,
+        sensed: Sequence[Sensed],
+    ) -> ControlView:
         """The controller's view; the error is eq. 10 against the slot the reference sets:
         eq. 5's pose ("paper"), or the slot's own pose from the leader's rows ("slot")."""
         spec, p = self.spec, self.spec.mpc
@@ -239,7 +248,7 @@ class UnifiedAgent:
             return None
         assert self._source is not None
         try:
-            return self._source.tick(step, local_time_s, mine)
+            return _checked_estimate(self._source.tick(step, local_time_s, mine))
         except Exception:  # the plugin's fault, whatever it is: this robot stops safely
             self._plugin_failed("leader estimator")
             return None
@@ -320,6 +329,22 @@ def make_estimator(spec: AgentSpec) -> LeaderEstimator:
     if spec.estimator_factory is not None:
         return spec.estimator_factory(spec.delay)
     return make_leader_source(spec.delay_mode, spec.delay)
+
+
+def _checked_estimate(est: LeaderEstimate) -> LeaderEstimate:
+    """An estimator's output as the core can use it; a malformed or non-finite state or
+    trajectory raises, as the plugin's error."""
+    if not isinstance(est, LeaderEstimate):
+        raise TypeError(f"tick returned a {type(est).__name__}, not a LeaderEstimate")
+    for name, value, ok in (
+        ("state", est.state, lambda a: a.shape == (5,)),
+        ("traj", est.traj, lambda a: a.ndim == 2 and a.shape[0] >= 1 and a.shape[1] == 5),
+    ):
+        if value is not None and not (
+            isinstance(value, np.ndarray) and ok(value) and np.isfinite(value).all()
+        ):
+            raise ValueError(f"LeaderEstimate.{name}: not a finite array of the right shape")
+    return est
 
 
 def _commands(out: ControlOutput, horizon: int) -> np.ndarray:

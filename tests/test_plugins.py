@@ -256,6 +256,26 @@ def test_a_raising_estimator_stops_its_robot(tmp_path: Path) -> None:
     assert res.metrics["robots"]["f2"]["settle_time_s"] is not None
 
 
+def test_a_malformed_estimate_is_the_estimators_error(tmp_path: Path) -> None:
+    mod = _module(
+        tmp_path,
+        """
+        import numpy as np
+        from synform.api import LeaderEstimate, LeaderSource, Status
+
+        class Nan(LeaderSource):
+            def reset(self):
+                pass
+
+            def _tick(self, step, local_time_s, inbox):
+                return LeaderEstimate(np.full(5, np.nan), Status.FRESH)
+        """,
+    )
+    res = _runs(tmp_path, f'delay_mode = "{mod}:Nan"', duration_s=2.0)
+    assert {t.action for t in res.ticks["f1"]} == {"brake"}
+    assert "LeaderEstimate.state: not a finite array" in res.plugin_tracebacks["f1"]
+
+
 def test_a_non_finite_command_is_refused_and_counted(tmp_path: Path) -> None:
     res = _runs(tmp_path, f'controller = "{_constant(tmp_path, nan_at=10)}:Constant"')
     actions = [t.action for t in res.ticks["f1"]]
