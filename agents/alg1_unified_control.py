@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +40,7 @@ from synform.agents.plugin_contract import (
     ControlView,
     LeaderEstimator,
     leader_preview,
+    make_view,
 )
 from synform.agents.reference_path import path_pose
 from synform.agents.tracking_error import slot_pose, tracking_error
@@ -102,6 +103,7 @@ class UnifiedAgent:
             make_estimator(spec) if spec.leader_id is not None else None
         )
         self._bounds = spec_bounds(spec.mpc)
+        self._plugin_estimator = spec.estimator_factory is not None  # built-ins: finite by design
         self.velocity = (0.0, 0.0)  # the command currently applied (v_i, ω_i)
         self._origin: tuple[float, float, float] | None = None  # root: where its path starts
         self.solver_failures = 0  # controller outputs refused as not finite
@@ -111,8 +113,8 @@ class UnifiedAgent:
     @property
     def counters(self) -> dict[str, int]:
         """The estimator's and the controller's counters, and ``plugin_errors`` once non-zero."""
-        out = dict(self._source.counters) if self._source is not None else {}
-        out.update(getattr(self.controller, "counters", {}))
+        out = _reported(self._source) if self._source is not None else {}
+        out.update(_reported(self.controller))
         if self.plugin_errors:
             out["plugin_errors"] = self.plugin_errors
         return out
@@ -205,7 +207,7 @@ class UnifiedAgent:
             error = tracking_error(pose, target, 0.0, 0.0, p.d_m)
         else:
             error = tracking_error(pose, lead[:3], rho, phi, p.d_m)
-        return ControlView(
+        return make_view(
             step=step,
             local_time_s=local_time_s,
             pose=pose,
@@ -248,7 +250,8 @@ class UnifiedAgent:
             return None
         assert self._source is not None
         try:
-            return _checked_estimate(self._source.tick(step, local_time_s, mine))
+            est = self._source.tick(step, local_time_s, mine)
+            return _checked_estimate(est) if self._plugin_estimator else est
         except Exception:  # the plugin's fault, whatever it is: this robot stops safely
             self._plugin_failed("leader estimator")
             return None
@@ -331,6 +334,23 @@ def make_estimator(spec: AgentSpec) -> LeaderEstimator:
     return make_leader_source(spec.delay_mode, spec.delay)
 
 
+PLUGIN_COUNTERS_MAX = 32  # a plugin's counters reported (telemetry carries at most 64)
+
+
+def _reported(plugin: object) -> dict[str, int]:
+    """A plugin's ``counters`` as telemetry carries them: str names, int values, at most
+    :data:`PLUGIN_COUNTERS_MAX` (others are not reported)."""
+    counters = getattr(plugin, "counters", None)
+    if not isinstance(counters, Mapping):
+        return {}
+    ok = [(k, int(v)) for k, v in counters.items() if isinstance(k, str) and _is_int(v)]
+    return dict(ok[:PLUGIN_COUNTERS_MAX])
+
+
+def _is_int(v: object) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
 def _checked_estimate(est: LeaderEstimate) -> LeaderEstimate:
     """An estimator's output as the core can use it; a malformed or non-finite state or
     trajectory raises, as the plugin's error."""
@@ -350,12 +370,14 @@ def _checked_estimate(est: LeaderEstimate) -> LeaderEstimate:
 def _commands(out: ControlOutput, horizon: int) -> np.ndarray:
     """(N, 2) commands from a controller's output: its plan, or its command held (the
     default prediction). A malformed output raises, as the plugin's error."""
-    v, w = (float(c) for c in out.command)
+    v, w = out.command
+    v, w = float(v), float(w)
     if out.plan is None:
         return np.tile([v, w], (horizon, 1))
     plan = np.asarray(out.plan, dtype=float)
     if plan.shape != (horizon, 2):
         raise ValueError(f"plan: shape {plan.shape}, expected ({horizon}, 2)")
-    if not (plan[0, 0] == v and plan[0, 1] == w) and np.isfinite(plan[0]).all():
-        raise ValueError(f"plan: row 0 {plan[0].tolist()} is not the command {[v, w]}")
+    first = plan[0].tolist()
+    if first != [v, w] and all(math.isfinite(c) for c in first):
+        raise ValueError(f"plan: row 0 {first} is not the command {[v, w]}")
     return plan

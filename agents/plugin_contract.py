@@ -85,6 +85,15 @@ class ControlView:
         )
 
 
+def make_view(**fields: object) -> ControlView:
+    """A :class:`ControlView` of every field, built without the frozen ``__init__``'s
+    per-field ``object.__setattr__`` (the core builds one per robot and instant; this is
+    a tenth of the cost). The result is the same frozen object."""
+    view = object.__new__(ControlView)
+    view.__dict__.update(fields)
+    return view
+
+
 def leader_preview(
     traj: np.ndarray, ahead_steps: float, period_s: float, horizon: int, d: DelayParams
 ) -> np.ndarray:

@@ -5,6 +5,7 @@ robot; the examples run and keep their documented numbers."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import textwrap
@@ -194,6 +195,7 @@ def test_a_controller_without_a_plan_gets_its_command_held_as_prediction() -> No
     assert res.action == "control" and res.command == (0.4, 0.1)
     np.testing.assert_array_equal(res.message.traj, rollout(pose, np.tile([0.4, 0.1], (5, 1)), 0.1))
     view = agent.controller.views[0]
+    assert {f.name for f in dataclasses.fields(api.ControlView)} <= set(vars(view))
     assert view.leader == (0.0, 0.0, 0.0, 1.0, 0.0) and view.horizon == 5
     assert view.leader_rows.shape == (6, 5) and view.leader_rows[5, 0] == pytest.approx(0.5)
     assert view.error == pytest.approx(api_error(pose, view))

@@ -66,5 +66,5 @@ class MpcPlugin:
                 view.pose[2],
                 objects,
             )
-        c = sol.commands
-        return ControlOutput((float(c[0, 0]), float(c[0, 1])), c, sol.solve_ms)
+        v, w = sol.commands[0].tolist()
+        return ControlOutput((v, w), sol.commands, sol.solve_ms)
