@@ -91,6 +91,8 @@ def make_view(**fields: object) -> ControlView:
     a tenth of the cost). The result is the same frozen object."""
     view = object.__new__(ControlView)
     view.__dict__.update(fields)
+    if fields.get("_rows") is not None:  # already computed: the cached property's value
+        view.__dict__["leader_rows"] = fields["_rows"]
     return view
 
 
