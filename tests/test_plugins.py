@@ -348,3 +348,18 @@ def test_the_api_names_its_version_and_every_export() -> None:
     assert all(hasattr(api, name) for name in api.__all__)
     with pytest.raises(ValueError, match="entry point of synform.world_models"):
         api.resolve("flat", api.WORLD_MODELS, "world.model")
+
+
+def test_sim_prints_a_failing_plugins_traceback_once_and_keeps_it_in_the_run_folder(
+    tmp_path: Path,
+) -> None:
+    path = _scenario(tmp_path, f'controller = "{_constant(tmp_path, fail_at=5)}:Constant"', 2.0)
+    out = subprocess.run(
+        synform("sim", str(path), "--quiet", "--out", str(tmp_path / "run")),
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.count("ZeroDivisionError: planted fault") == 1
+    assert "f1: a plugin raised; safe stop (plugin_errors)" in out.stderr
+    log = (tmp_path / "run" / "plugin_errors.log").read_text()
+    assert log.startswith("f1's controller: Traceback") and "planted fault" in log
