@@ -6,6 +6,7 @@ robot; the examples run and keep their documented numbers."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import textwrap
@@ -363,3 +364,18 @@ def test_sim_prints_a_failing_plugins_traceback_once_and_keeps_it_in_the_run_fol
     assert "f1: a plugin raised; safe stop (plugin_errors)" in out.stderr
     log = (tmp_path / "run" / "plugin_errors.log").read_text()
     assert log.startswith("f1's controller: Traceback") and "planted fault" in log
+
+
+def test_scenario_show_reports_the_resolved_plugins() -> None:
+    out = subprocess.run(
+        synform("scenario", "show", str(EXAMPLES / "kalman_leader" / "scenario.toml")),
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert (
+        "plugin robots.f1.delay_mode = kalman_leader:ConstantVelocityKalman: "
+        "module kalman_leader (no distribution)"
+    ) in out.stderr
+    served = json.loads(out.stdout)
+    assert served["plugin_paths"] == [str(EXAMPLES / "kalman_leader")]
+    assert served["robots"]["f1"]["delay_params"] == {"accel_noise_mps2": 0.5}
