@@ -173,3 +173,59 @@ def sync(
     if png_path is not None:
         write_png(png_path, res)
         console.print(f"png: {png_path}")
+
+
+@study.command("compare")
+@click.argument("study_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="The study's folder: cells/, results.json, .md, .csv, figures, index.html.",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Cells simulated in parallel processes (default: one per usable CPU).",
+)
+@click.option("--resume", is_flag=True, help="Reuse the cells already recorded in --out.")
+@click.option("--no-figures", is_flag=True, help="Write no figures (no matplotlib needed).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def compare(
+    study_file: Path, out_dir: Path, jobs: int | None, resume: bool, no_figures: bool, quiet: bool
+) -> None:
+    """Run STUDY_FILE's grid (scenarios × variants × seeds, docs/studies.md) in virtual time
+    and compare every variant with the baseline over the same seeds."""
+    from synform.study.compare import compare_table, run_compare
+    from synform.study.spec import StudyError
+
+    try:
+        with Progress(
+            TextColumn("[bold]study compare[/] cells"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=console,
+            disable=quiet,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("cells", total=None)
+
+            def progress(done: int, total: int) -> None:
+                if bar.tasks[0].total is None:  # reused cells do not count for the ETA
+                    bar.reset(task, total=total, completed=done)
+                bar.update(task, completed=done)
+
+            res = run_compare(study_file, out_dir, jobs, resume, not no_figures, progress)
+    except StudyError as exc:
+        fail(str(exc))
+    for table in compare_table(res):
+        console.print(table)
+    t = res["timing"]
+    console.print(
+        f"{t['cells']} cells ({t['cells_run']} run, {t['cells_reused']} reused) in "
+        f"{t['wall_s']:.0f} s; results: {out_dir / 'results.md'}",
+        highlight=False,
+    )

@@ -1,0 +1,2 @@
+"""``synform study compare``: experiment grids over scenarios, variants and seeds, with
+statistics (docs/studies.md)."""
