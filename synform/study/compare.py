@@ -50,12 +50,12 @@ def compare_table(res: Mapping[str, Any]) -> list[Table]:
             t = Table(
                 title=f"{comp['name']}: {scn}, {n} seeds, baseline {comp['baseline']}",
                 caption="mean [95 % CI] over seeds; − baseline: paired difference [95 % CI], "
-                "Wilcoxon p; .max/.mean over followers",
+                "Wilcoxon p; .max/.mean: over followers",
             )
-            t.add_column("variant")
-            for col in comp["columns"]:
-                t.add_column(col, justify="right")
-            for row in results.table_rows(comp, scn):
+            head, rows = results.table(comp, scn)
+            for i, h in enumerate(head):
+                t.add_column(h, justify="right" if i else "left")
+            for row in rows:
                 t.add_row(*row)
             tables.append(t)
     return tables

@@ -81,7 +81,7 @@ def _slug(*parts: str) -> str:
 def write_figures(out_dir: Path, res: Mapping[str, Any], records: Mapping[str, Mapping]) -> None:
     """``DIR/figures/*.png`` and ``DIR/index.html`` (the tables of results.md, then the
     figures, per comparison)."""
-    from synform.study.results import table_rows
+    from synform.study.results import table
 
     fig_dir = out_dir / FIGURES
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -95,9 +95,9 @@ def write_figures(out_dir: Path, res: Mapping[str, Any], records: Mapping[str, M
         )
         for scn in comp["scenarios"]:
             body.append(f"<h3>{html.escape(scn)}</h3><table border=1 cellpadding=3>")
-            head = ["variant", *comp["columns"]]
+            head, rows = table(comp, scn)
             body.append("<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
-            for row in table_rows(comp, scn):
+            for row in rows:
                 body.append("<tr>" + "".join(f"<td>{html.escape(x)}</td>" for x in row) + "</tr>")
             body.append("</table>")
             strip = f"{_slug(comp['name'], scn)}_metrics.png"

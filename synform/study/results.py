@@ -144,7 +144,7 @@ def fmt(v: float | None) -> str:
 
 def mean_ci(agg: Mapping[str, Any]) -> str:
     if agg["n"] == 0:
-        return "-"
+        return f"- ({agg['missing']} none)"
     ci = agg["ci95"]
     text = fmt(agg["mean"]) if ci is None else f"{fmt(agg['mean'])} [{fmt(ci[0])}, {fmt(ci[1])}]"
     return text + (f" ({agg['missing']} none)" if agg["missing"] else "")
@@ -159,18 +159,19 @@ def diff_ci(d: Mapping[str, Any]) -> str:
     return text + (" p=-" if p is None else f" p={p:.2g}")
 
 
-def table_rows(comp: Mapping[str, Any], scenario: str) -> list[list[str]]:
-    """One row per variant (mean [95 % CI]), and under each other variant its difference
-    from the baseline (mean [95 % CI] of the paired differences, Wilcoxon p)."""
-    rows = []
-    for v in comp["variants"]:
-        name = v["name"]
-        agg = comp["aggregates"][scenario][name]
-        rows.append([name, *(mean_ci(agg[c]) for c in comp["columns"])])
-        if name != comp["baseline"]:
-            d = comp["paired"][scenario][name]
-            rows.append([f"  − {comp['baseline']}", *(diff_ci(d[c]) for c in comp["columns"])])
-    return rows
+def table(comp: Mapping[str, Any], scenario: str) -> tuple[list[str], list[list[str]]]:
+    """Header and rows, one row per metric column: each variant's mean [95 % CI] over seeds,
+    then each other variant's difference from the baseline (the mean [95 % CI] of the
+    paired differences, Wilcoxon p)."""
+    names = [v["name"] for v in comp["variants"]]
+    others = [v for v in names if v != comp["baseline"]]
+    head = ["metric", *names, *(f"{v} − {comp['baseline']}" for v in others)]
+    agg, diff = comp["aggregates"][scenario], comp["paired"][scenario]
+    rows = [
+        [col, *(mean_ci(agg[v][col]) for v in names), *(diff_ci(diff[v][col]) for v in others)]
+        for col in comp["columns"]
+    ]
+    return head, rows
 
 
 def write_md(path: Path, res: Mapping[str, Any]) -> None:
@@ -178,7 +179,7 @@ def write_md(path: Path, res: Mapping[str, Any]) -> None:
     if res["description"]:
         lines += [res["description"], ""]
     lines += [
-        "Each cell: the mean over seeds [95 % t-interval]; `− baseline` rows: the mean "
+        "Each variant: the mean over seeds [95 % t-interval]; `− baseline`: the mean "
         "paired difference over the same seeds [95 % t-interval], Wilcoxon signed-rank p. "
         "`.max`/`.mean`: over the followers. `(k none)`: seeds without a value.",
         "",
@@ -191,9 +192,10 @@ def write_md(path: Path, res: Mapping[str, Any]) -> None:
         lines += [f"{len(seeds)} seeds ({seeds[0]}..{seeds[-1]}), baseline {comp['baseline']}.", ""]
         for scn in comp["scenarios"]:
             lines += [f"### {scn} ({comp['duration_s'][scn]:g} s)", ""]
-            lines.append("| variant | " + " | ".join(comp["columns"]) + " |")
-            lines.append("| --- " * (len(comp["columns"]) + 1) + "|")
-            lines += ["| " + " | ".join(r) + " |" for r in table_rows(comp, scn)]
+            head, rows = table(comp, scn)
+            lines.append("| " + " | ".join(head) + " |")
+            lines.append("| --- " * len(head) + "|")
+            lines += ["| " + " | ".join(r) + " |" for r in rows]
             lines.append("")
         failed = [c for c in comp["cells"] if c["status"] != "ok"]
         if failed:

@@ -144,17 +144,17 @@ def load_study(path: Path) -> Study:
         raise StudyError(f"{path}: not valid TOML ({exc})") from None
     try:
         cfg = StudyCfg.model_validate(raw)
+        comps = cfg.comparisons or (  # the top level is the one comparison
+            ComparisonCfg(
+                name=cfg.name,
+                description=cfg.description,
+                scenarios=cfg.scenarios or (),
+                variants=cfg.variants or (),
+                baseline=cfg.baseline,
+            ),
+        )
     except ValidationError as exc:
         raise StudyError(f"{path}: {format_error(exc)}") from None
-    comps = cfg.comparisons or (
-        ComparisonCfg(
-            name=cfg.name,
-            description=cfg.description,
-            scenarios=cfg.scenarios or (),
-            variants=cfg.variants or (),
-            baseline=cfg.baseline,
-        ),
-    )
     return Study(
         cfg.name,
         cfg.description,

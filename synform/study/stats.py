@@ -92,7 +92,11 @@ def betainc(a: float, b: float, x: float) -> float:
 
 
 def t_cdf(t: float, df: int) -> float:
-    tail = 0.5 * betainc(df / 2.0, 0.5, df / (df + t * t))
+    t2 = t * t
+    if t2 < df:  # near 0, from 1 - x = t²/(df + t²): x itself would round to 1
+        tail = 0.5 * (1.0 - betainc(0.5, df / 2.0, t2 / (df + t2)))
+    else:
+        tail = 0.5 * betainc(df / 2.0, 0.5, df / (df + t2))
     return 1.0 - tail if t >= 0 else tail
 
 
