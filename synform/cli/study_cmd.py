@@ -221,6 +221,8 @@ def compare(
             res = run_compare(study_file, out_dir, jobs, resume, not no_figures, progress)
     except StudyError as exc:
         fail(str(exc))
+    except KeyboardInterrupt:
+        fail(f"interrupted: the cells done are in {out_dir / 'cells'}; --resume goes on", 130)
     for table in compare_table(res):
         console.print(table)
     t = res["timing"]
