@@ -38,6 +38,9 @@ def _strip(path: Path, comp: Mapping[str, Any], scenario: str) -> None:
                 lo, hi = agg["ci95"]
                 ax.errorbar([i + 0.3], [agg["mean"]], yerr=[[agg["mean"] - lo], [hi - agg["mean"]]],
                             fmt="k_", capsize=3)  # fmt: skip
+        if all(c["values"][col] is None for c in cells):
+            ax.text(0.5, 0.5, "no values", ha="center", transform=ax.transAxes, fontsize=8)
+        ax.set_xlim(-0.5, len(names) - 0.5)
         ax.set_xticks(range(len(names)), names, rotation=30, fontsize=8)
         ax.set_title(col, fontsize=9)
     fig.suptitle(f"{comp['name']}: {scenario}", fontsize=10)

@@ -17,7 +17,7 @@ from typing import Any
 from synform import __version__
 from synform.study.cells import scenario_hash
 from synform.study.runner import RunOutcome
-from synform.study.spec import Comparison, Study
+from synform.study.spec import Cell, Comparison, Study
 from synform.study.stats import paired, summary
 from synform.study.values import columns, per_follower
 
@@ -30,7 +30,7 @@ def _column_names(comp: Comparison, recs: list[Mapping[str, Any]]) -> list[str]:
     return list(comp.metrics)
 
 
-def _cell_row(comp: Comparison, cell: Any, rec: Mapping[str, Any], cols: list[str]) -> dict:
+def _cell_row(comp: Comparison, cell: Cell, rec: Mapping[str, Any], cols: list[str]) -> dict:
     row: dict[str, Any] = {
         "scenario": cell.scenario,
         "variant": cell.variant,
@@ -49,7 +49,7 @@ def _cell_row(comp: Comparison, cell: Any, rec: Mapping[str, Any], cols: list[st
     else:
         row["values"] = dict.fromkeys(cols)
         row["error"] = rec["error"]
-    row["replay"] = rec["replay"]
+    row["replay"] = cell.replay
     return row
 
 

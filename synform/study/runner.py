@@ -91,9 +91,9 @@ def run_study(
             progress(len(records), total)
 
     items = list(todo.items())
-    if jobs <= 1 or len(items) <= 1:
+    if jobs <= 1 or len(items) <= 1 or study.shell == "up":  # real-time runs: one at a time
         for key, (c, want) in items:
-            done(key, run_cell(c.scn, c.seed, c.duration_s, c.chaos, want))
+            done(key, run_cell(c, want))
     else:
         _pool(items, jobs, done)
     return RunOutcome(records, keys, len(items), reused, time.perf_counter() - t0)
@@ -111,7 +111,7 @@ def _pool(
 
         def submit() -> None:
             for key, (c, want) in pending:
-                running[pool.submit(run_cell, c.scn, c.seed, c.duration_s, c.chaos, want)] = key
+                running[pool.submit(run_cell, c, want)] = key
                 return
 
         try:

@@ -74,7 +74,7 @@ class StudyCfg(_Shared):
 
     name: Name
     description: str = ""
-    shell: Literal["sim"] = "sim"
+    shell: Literal["sim", "up"] = "sim"  # up: one real-time run at a time, for small grids
     series: bool = True  # keep one seed's formation error per variant, for the overlay figure
     scenarios: tuple[str, ...] | None = None
     variants: tuple[VariantCfg, ...] | None = None
@@ -106,7 +106,12 @@ class Cell:
     scn: Scenario
     duration_s: float
     chaos: ChaosPlan | None
-    replay: str  # the one command that reruns it
+    shell: str
+    args: tuple[str, ...]  # the synform command that reruns it (``sim ...`` or ``up ...``)
+
+    @property
+    def replay(self) -> str:
+        return shlex.join(["synform", *self.args])
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,7 @@ class Study:
     name: str
     description: str
     path: Path
+    shell: str
     series: bool
     comparisons: tuple[Comparison, ...]
 
@@ -159,7 +165,8 @@ def load_study(path: Path) -> Study:
         cfg.name,
         cfg.description,
         path,
-        cfg.series,
+        cfg.shell,
+        cfg.series and cfg.shell == "sim",
         tuple(_expand(path, cfg, c) for c in comps),
     )
 
@@ -190,10 +197,10 @@ def _expand(path: Path, top: StudyCfg, comp: ComparisonCfg) -> Comparison:
                 f"{where}: variant {v.name} on {name}",
             )
             total = duration if duration is not None else scn.duration_s
-            plan = _plan(path, chaos, scn, total, where)
+            plan = _plan(path, chaos, scn, total, top.shell, where)
             for seed in seed_list:
-                replay = _replay(base_path, v.set, seed, total, plan and _rel(path, chaos))
-                cells.append(Cell(comp.name, name, v.name, seed, scn, total, plan, replay))
+                args = _args(top.shell, base_path, v.set, seed, total, plan and _rel(path, chaos))
+                cells.append(Cell(comp.name, name, v.name, seed, scn, total, plan, top.shell, args))
     return Comparison(
         comp.name,
         comp.description,
@@ -260,24 +267,29 @@ def _check_keys(scn: Scenario, v: VariantCfg, scenario: str, where: str) -> None
 
 
 def _plan(
-    study: Path, chaos: str | None, scn: Scenario, total_s: float, where: str
+    study: Path, chaos: str | None, scn: Scenario, total_s: float, shell: str, where: str
 ) -> ChaosPlan | None:
     if chaos is None:
         return None
     try:  # faults must lie within the run as it will be
         return load_plan(
-            study.parent / chaos, scn.model_copy(update={"duration_s": total_s}), shell="sim"
+            study.parent / chaos, scn.model_copy(update={"duration_s": total_s}), shell=shell
         )
     except ChaosError as exc:
         raise StudyError(f"{where}: chaos: {exc}") from None
 
 
-def _replay(
-    scenario: Path, sets: tuple[str, ...], seed: int, duration_s: float, chaos: Path | None
-) -> str:
-    words = ["synform", "sim", str(scenario), "--seed", str(seed), "--duration", f"{duration_s:g}"]
+def _args(
+    shell: str,
+    scenario: Path,
+    sets: tuple[str, ...],
+    seed: int,
+    duration_s: float,
+    chaos: Path | None,
+) -> tuple[str, ...]:
+    words = [shell, str(scenario), "--seed", str(seed), "--duration", repr(duration_s)]
     for s in sets:
         words += ["--set", s]
     if chaos is not None:
         words += ["--chaos", str(chaos)]
-    return shlex.join(words)
+    return tuple(words)
