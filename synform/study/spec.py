@@ -9,7 +9,6 @@ is an error naming the variant and the key), the resulting scenarios, and the ch
 
 from __future__ import annotations
 
-import copy
 import shlex
 import tomllib
 from dataclasses import dataclass
@@ -20,8 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from synform.scenario.chaos_plan import ChaosError, ChaosPlan, load_plan
 from synform.scenario.fields import ScenarioError, format_error
-from synform.scenario.loading import resolve_scenario, scenario_from_dict
-from synform.scenario.overrides import apply_overrides, parse_override
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.scenario.overrides import parse_override
 from synform.scenario.schema import Scenario
 
 
@@ -187,15 +186,10 @@ def _expand(path: Path, top: StudyCfg, comp: ComparisonCfg) -> Comparison:
     cells = []
     for name in comp.scenarios:
         base_path = _scenario_path(path, name, where)
-        base = _read_raw(base_path, where)
-        base_scn = _validate(base, base_path, f"{where}: scenario {name}")
+        base_scn = _load(base_path, (), f"{where}: scenarios")
         for v in comp.variants:
             _check_keys(base_scn, v, name, where)
-            scn = _validate(
-                apply_overrides(copy.deepcopy(base), list(v.set)),
-                base_path,
-                f"{where}: variant {v.name} on {name}",
-            )
+            scn = _load(base_path, v.set, f"{where}: variant {v.name} on {name}")
             total = duration if duration is not None else scn.duration_s
             plan = _plan(path, chaos, scn, total, top.shell, where)
             for seed in seed_list:
@@ -226,20 +220,9 @@ def _scenario_path(study: Path, name: str, where: str) -> Path:
         raise StudyError(f"{where}: scenarios: {exc}") from None
 
 
-def _read_raw(path: Path, where: str) -> dict[str, Any]:
+def _load(path: Path, sets: tuple[str, ...], where: str) -> Scenario:
     try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise StudyError(f"{where}: scenarios: {path}: no such file") from None
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise StudyError(f"{where}: scenarios: {path}: not valid TOML ({exc})") from None
-    raw.setdefault("name", path.stem)
-    return raw
-
-
-def _validate(raw: dict[str, Any], path: Path, where: str) -> Scenario:
-    try:
-        return scenario_from_dict(raw, path.parent)
+        return load_scenario(path, list(sets))
     except ScenarioError as exc:
         raise StudyError(f"{where}: {exc}") from None
 
