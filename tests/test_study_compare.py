@@ -152,6 +152,19 @@ def test_a_parallel_run_writes_the_same_results(fresh: tuple[Path, dict], tmp_pa
     assert _untimed(again, tmp_path) == _untimed(res, out.parent)
 
 
+def test_the_command_prints_the_table_and_reuses_every_recorded_cell(
+    fresh: tuple[Path, dict],
+) -> None:
+    out, res = fresh
+    args = ["study", "compare", str(out.parent / "study.toml"), "--out", str(out), "--resume"]
+    r = CliRunner().invoke(cli, [*args, "--quiet", "--no-figures"])
+    assert r.exit_code == 0, r.output
+    assert "naive − buffer" in r.output and "steady_rms_m.max" in r.output
+    assert "6 cells (0 run, 6 reused)" in r.output
+    again = json.loads((out / "results.json").read_text())
+    assert _untimed(again, out.parent) == _untimed(res, out.parent)
+
+
 def _cell_files(out: Path) -> set[str]:
     return {p.name for p in (out / "cells").glob("*.json")} if (out / "cells").exists() else set()
 
