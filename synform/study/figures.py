@@ -18,15 +18,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 FIGURES = "figures"
+PANELS_PER_ROW = 4
 
 
 def _strip(path: Path, comp: Mapping[str, Any], scenario: str) -> None:
     cols = comp["columns"]
     names = [v["name"] for v in comp["variants"]]
-    fig, axes = plt.subplots(1, len(cols), figsize=(2.2 + 1.1 * len(names) * len(cols), 3.4))
-    axes = [axes] if len(cols) == 1 else list(axes)
+    ncols = min(len(cols), PANELS_PER_ROW)
+    nrows = -(-len(cols) // ncols)
+    width = 1.0 + 1.1 * len(names)
+    fig, grid = plt.subplots(nrows, ncols, figsize=(width * ncols, 3.0 * nrows), squeeze=False)
+    axes = list(grid.flat)
+    for ax in axes[len(cols) :]:
+        ax.set_visible(False)
     cells = [c for c in comp["cells"] if c["scenario"] == scenario]
-    for ax, col in zip(axes, cols, strict=True):
+    for ax, col in zip(axes, cols, strict=False):
         for i, name in enumerate(names):
             ys = [c["values"][col] for c in cells if c["variant"] == name]
             ys = [y for y in ys if y is not None]
@@ -68,7 +74,7 @@ def _overlay(
     if drawn:
         ax.set_xlabel("true time (s)")
         ax.set_ylabel("worst follower's error (m)")
-        ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_yscale("log")  # a zero error (none in practice) is left out
         ax.set_title(f"{comp['name']}: {scenario}, seed {seed}", fontsize=10)
         ax.legend(fontsize=8)
         fig.tight_layout()
