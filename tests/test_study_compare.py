@@ -299,3 +299,25 @@ def test_the_bundled_paper_study_loads_with_at_least_20_seeds() -> None:
     path = Path(str(resources.files("synform.configs") / "studies" / "paper.toml"))
     study = load_study(path)
     assert all(len(c.seeds) >= 20 for c in study.comparisons)
+
+
+def test_without_matplotlib_it_names_the_extra_before_any_cell_runs(tmp_path: Path) -> None:
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "from synform.cli.main import main\n"
+        "sys.argv = ['synform', *sys.argv[1:]]; main()"
+    )
+    study = _write(tmp_path)
+    args = [
+        sys.executable,
+        "-c",
+        code,
+        "study",
+        "compare",
+        str(study),
+        "--out",
+        str(tmp_path / "o"),
+    ]
+    res = subprocess.run(args, capture_output=True, text=True, timeout=120, check=False)
+    assert res.returncode == 1 and "pip install 'synform[report]'" in res.stderr
+    assert not (tmp_path / "o").exists()

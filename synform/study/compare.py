@@ -26,6 +26,8 @@ def run_compare(
     """Load and check the study, run its missing cells, write DIR's results (and figures
     with their index.html); return results.json's content."""
     study = load_study(study_file)  # every error before anything runs
+    if figures:  # matplotlib (the report extra) missing: say so before the cells run
+        from synform.study.figures import write_figures
     jobs = jobs or usable_cpus()
     out_dir.mkdir(parents=True, exist_ok=True)
     outcome = run_study(study, out_dir, jobs, resume, progress)
@@ -34,8 +36,6 @@ def run_compare(
     results.write_md(out_dir / "results.md", res)
     results.write_csv(out_dir / "results.csv", res)
     if figures:
-        from synform.study.figures import write_figures  # matplotlib only when asked
-
         write_figures(out_dir, res, outcome.records)
     return res
 
