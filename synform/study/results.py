@@ -89,11 +89,10 @@ def _comparison(comp: Comparison, out: RunOutcome) -> dict[str, Any]:
                     "seeds": seeds,
                 }
             comparisons[scn][v] = diff
-    hashes = {
-        c.scenario: {} for c in comp.cells
-    }  # scenario -> variant -> hash of the resolved scenario
+    hashes: dict[str, dict[str, str]] = {}  # scenario -> variant -> the resolved scenario's
     for c in comp.cells:
-        hashes[c.scenario][c.variant] = scenario_hash(c.scn)
+        if c.variant not in hashes.setdefault(c.scenario, {}):
+            hashes[c.scenario][c.variant] = scenario_hash(c.scn)
     return {
         "name": comp.name,
         "description": comp.description,
