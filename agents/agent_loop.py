@@ -25,7 +25,9 @@ same ones:
   a blind spell, the controller starts from the velocity the actuators measure, where the
   shell has it: a restarted agent's robot may still be moving, and a world that was down
   braked its robots while the commands went nowhere; from a velocity it only believed,
-  the next command could change the real one by more than the acceleration bound.
+  the next command could change the real one by more than the acceleration bound;
+* **the pose filter** (``agents.pose_filter``, optional): the controller sees the filtered
+  pose, so its command, its published prediction and its tracking error use it.
 
 Times, poses and messages are arguments; nothing here reads a clock or does I/O. The
 inbox and the clock-fault queue may be filled from another thread than the one calling
@@ -42,6 +44,7 @@ from dataclasses import dataclass
 from synform.agents.alg1_unified_control import TickResult, UnifiedAgent
 from synform.agents.clock import ClockEvent, SkewedClock
 from synform.agents.delay import LeaderEstimate
+from synform.agents.pose_filter import PoseFilter
 from synform.messages import Received, Sensed, StateMsg, Telemetry
 
 BLIND_TICKS = 3  # instants without a pose before braking (one lost reply is not an outage)
@@ -72,8 +75,10 @@ class AgentLoop:
         blind_ticks: int = BLIND_TICKS,
         inbox_max: int = INBOX_MAX,
         clock_faults_max: int = CLOCK_FAULTS_MAX,
+        pose_filter: PoseFilter | None = None,
     ) -> None:
         self.core = core
+        self.pose_filter = pose_filter
         self.clock = clock
         self.blind_ticks = blind_ticks
         self.inbox_max = inbox_max
@@ -157,6 +162,8 @@ class AgentLoop:
             core.velocity = velocity
         self._started = True
         self.blind = 0
+        if self.pose_filter is not None:  # with the command applied since the last instant
+            pose = self.pose_filter.update(step, pose, core.velocity)
         res = core.tick(step, local_s, pose, inbox, sensed)
         return Instant(step, local_s, res.command, res.message, res.action, res.estimate, res)
 

@@ -20,7 +20,7 @@ from synform.sim_world.ground_truth import GroundTruth, Mark
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.watchdog import Watchdog
 
-FORMAT = 1  # bumped whenever the state's shape changes: an older checkpoint is refused
+FORMAT = 2  # bumped whenever the state's shape changes: an older checkpoint is refused
 
 
 class CheckpointError(ValueError):

@@ -83,6 +83,7 @@ class _Tick:
     pose: tuple[float, float, float]
     command: tuple[float, float]
     telemetry: Telemetry | None = None
+    measured: tuple[float, float, float] | None = None  # the pose delivered for it (noise)
 
 
 @dataclass
@@ -103,7 +104,7 @@ class GroundTruth:
     def __init__(self, spec: RunSpec) -> None:
         self.spec = spec
         self.duration_s = spec.duration_s
-        self.world = World({rid: r.pose for rid, r in spec.robots.items()})
+        self.world = spec.new_world()
         self.samples = new_samples(spec)
         self._grid_n = grid_size(self.duration_s, spec.period_s)
         self._ticks: dict[str, dict[tuple[int, int], _Tick]] = {rid: {} for rid in spec.robots}
@@ -136,6 +137,11 @@ class GroundTruth:
         will return then, unless a command or the watchdog changes it before."""
         return self.world.pose_at(rid, max(t_s, self.now_s))
 
+    def measured(self, rid: str, t_s: float) -> tuple[float, float, float]:
+        """The pose robot ``rid`` receives for ``t_s`` (now or ahead, as :meth:`pose_ahead`):
+        the world's model predicts it under the held command, then measures it."""
+        return self.world.measure(rid, max(t_s, self.now_s))
+
     def command(self, cmd: CommandMsg, t_s: float) -> str | None:
         """Apply ``cmd`` from ``t_s`` on; None, or why it was dropped."""
         rid = cmd.robot
@@ -152,7 +158,7 @@ class GroundTruth:
         self._last[rid] = (cmd.epoch, cmd.step)
         self.watchdog_stops.discard(rid)
         if t_s <= self.duration_s + 1e-9:
-            tick = _Tick(t_s, pose, (cmd.v_mps, cmd.w_radps))
+            tick = _Tick(t_s, pose, (cmd.v_mps, cmd.w_radps), None, self.world.last_measured(rid))
             tick.telemetry = self._early.pop((rid, cmd.epoch, cmd.step), None)
             self._ticks[rid][(cmd.epoch, cmd.step)] = tick
             self._tick_keys[rid].append((cmd.epoch, cmd.step))  # a key comes once (not stale)
@@ -317,7 +323,7 @@ class GroundTruth:
             raise ValueError("samples: columns of different lengths")
         gt._add_ticks(head["ticks"])
         gt.now_s = float(head["now_s"])
-        gt.world = World.from_state(head["world"])
+        gt.world = World.from_state(head["world"], spec.worlds())
         gt._last = {rid: (int(ep), int(step)) for rid, (ep, step) in head["last"].items()}
         gt._epochs = {
             rid: [(int(ep), float(t)) for ep, t in eps] for rid, eps in head["epochs"].items()
@@ -330,10 +336,14 @@ class GroundTruth:
     def _add_ticks(self, ticks: dict[str, list]) -> None:
         for rid, rows in ticks.items():
             by_key, keys = self._ticks[rid], self._tick_keys[rid]
-            for ep, step, t, x, y, th, v, w, tel in rows:
+            for ep, step, t, x, y, th, v, w, tel, meas in rows:
                 key = (int(ep), int(step))
                 by_key[key] = _Tick(
-                    float(t), _triple((x, y, th)), (float(v), float(w)), _telemetry(tel)
+                    float(t),
+                    _triple((x, y, th)),
+                    (float(v), float(w)),
+                    _telemetry(tel),
+                    None if meas is None else _triple(meas),
                 )
                 keys.append(key)
 
@@ -345,11 +355,12 @@ class GroundTruth:
                 tables, leader, t.t_true_s, tel.seq_used + (tel.ahead_steps or 0.0)
             )
             phase = None if lt is None else t.t_true_s - lt
-        return tick_record(rid, step, t.t_true_s, t.pose, t.command, tel, phase)
+        return tick_record(rid, step, t.t_true_s, t.pose, t.command, tel, phase, t.measured)
 
 
 def _tick_row(key: tuple[int, int], t: _Tick) -> list:
-    return [*key, t.t_true_s, *t.pose, *t.command, _telemetry_row(t.telemetry)]
+    meas = None if t.measured is None else list(t.measured)
+    return [*key, t.t_true_s, *t.pose, *t.command, _telemetry_row(t.telemetry), meas]
 
 
 def _triple(p: Iterable[float]) -> tuple[float, float, float]:

@@ -9,6 +9,8 @@
   sampling instants of one run of the agent (the first one measured from rest); never
   across a gap (skipped or blind instants, an outage) or a restart, where the robot's
   velocity in between is not the last command's;
+* measurement error (with pose noise only): RMS of measured − true position and heading
+  over the ticks, the noise the robot's controller saw;
 * sync: first instant with ``|phase error| < δ`` -- the leader state used was predicted
   for a true time less than one period away from now.
 """
@@ -106,6 +108,12 @@ def robot_metrics(
         ),
         "counters": {k: int(n) for k, n in sorted(counters.items())},
     }
+    measured = [k for k in ticks if k.x_meas is not None]
+    if measured:
+        dxy = [(k.x_meas - k.x) ** 2 + (k.y_meas - k.y) ** 2 for k in measured]  # type: ignore[operator]
+        dth = [math.remainder(k.theta_meas - k.theta, math.tau) ** 2 for k in measured]  # type: ignore[operator]
+        out["pose_error_rms_m"] = math.sqrt(sum(dxy) / len(dxy))
+        out["heading_error_rms_rad"] = math.sqrt(sum(dth) / len(dth))
     if r.leader is not None and rid in samples.formation_error_m:
         t = np.asarray(samples.t_s)
         err = np.asarray(samples.formation_error_m[rid])

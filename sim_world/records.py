@@ -36,6 +36,9 @@ class TickRecord:
     phase_error_s: float | None  # true time now - true time the used prediction was for
     solve_ms: float | None
     jitter_ms: float | None = None  # a process agent's wake-up lateness (host monotonic clock)
+    x_meas: float | None = None  # the pose the robot received (pose noise); None: the true one
+    y_meas: float | None = None
+    theta_meas: float | None = None
 
 
 TICK_FIELDS = tuple(f.name for f in fields(TickRecord))
@@ -49,9 +52,12 @@ def tick_record(
     command: tuple[float, float],
     tel: Telemetry | None,
     phase_error_s: float | None = None,
+    measured: tuple[float, float, float] | None = None,
 ) -> TickRecord:
     """The one mapping of an agent's report (``tel``, None if it never came) plus what
-    the shell knows (true time, true pose, the command applied) to a tick row."""
+    the shell knows (true time, true pose, the command applied, the measured pose where
+    the world has pose noise) to a tick row."""
+    xm, ym, thm = measured if measured is not None else (None, None, None)
     e = (tel.error if tel is not None else None) or (None, None, None)
     x, y, th = pose if pose is not None else (math.nan,) * 3
     return TickRecord(
@@ -76,6 +82,9 @@ def tick_record(
         phase_error_s=phase_error_s,
         solve_ms=tel.solve_ms if tel is not None else None,
         jitter_ms=tel.jitter_ms if tel is not None else None,
+        x_meas=xm,
+        y_meas=ym,
+        theta_meas=thm,
     )
 
 

@@ -6,6 +6,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from synform.sim_world.footprints import Obstacle
+from synform.sim_world.world import World
+from synform.sim_world.world_models import RobotWorld
 
 
 @dataclass(frozen=True)
@@ -22,6 +24,7 @@ class RobotSpec:
     sensing_range_m: float = 4.0  # its range sensor sees objects whose surface is nearer
     senses: bool = True  # its controller avoids what it senses: the world reads its sensor
     limits: tuple[float, float] | None = None  # saturating motors: (|v| max, |ω| max); None: ideal
+    world: RobotWorld | None = None  # its world models (sim_world.world_models); None: ideal
 
     def actuate(self, command: tuple[float, float]) -> tuple[float, float]:
         """The velocity its motors produce for ``command``: clipped at ``limits``, if any."""
@@ -46,6 +49,7 @@ class RunSpec:
     a_w_max_radps2: float = 5.0
     fault_windows: tuple[Mapping[str, object], ...] = ()  # the scenario's link fault windows
     obstacles: tuple[Obstacle, ...] = ()  # static discs of the world
+    seed: int = 0  # the world models' streams (sim_world.streams)
     _order: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -54,6 +58,15 @@ class RunSpec:
     def order(self) -> list[str]:
         """Robot ids, leaders before their followers."""
         return list(self._order)
+
+    def new_world(self) -> World:
+        """The world at the run's start: every robot at its initial pose, with its models."""
+        poses = {rid: r.pose for rid, r in self.robots.items()}
+        return World(poses, worlds=self.worlds(), seed=self.seed)
+
+    def worlds(self) -> dict[str, RobotWorld | None]:
+        """Each robot's world models (None: ideal)."""
+        return {rid: r.world for rid, r in self.robots.items()}
 
     @property
     def links(self) -> list[tuple[str, str]]:

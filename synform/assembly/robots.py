@@ -11,6 +11,7 @@ from synform.agents.clock import ClockEvent, SkewedClock
 from synform.agents.control.io_linearization import IoLinearizationParams
 from synform.agents.control.mpc import MpcParams
 from synform.agents.delay import DelayParams
+from synform.agents.pose_filter import PoseFilter, PoseFilterParams
 from synform.assembly.solver_cache import mpc_solver
 from synform.scenario.schema import Scenario
 
@@ -90,3 +91,17 @@ def robot_clock(scn: Scenario, rid: str) -> SkewedClock:
 def initial_pose(scn: Scenario, rid: str) -> tuple[float, float, float]:
     p = scn.robots[rid].pose
     return (p.x_m, p.y_m, math.radians(p.theta_deg))
+
+
+def pose_filter(scn: Scenario) -> PoseFilter | None:
+    """A new pose filter for one robot's agent (``controller.pose_filter``), or None."""
+    c = scn.controller
+    if c.pose_filter == "none":
+        return None
+    params = PoseFilterParams(
+        sigma_xy_m=c.pose_filter_sigma_xy_m,
+        sigma_theta_rad=c.pose_filter_sigma_theta_rad,
+        q_xy_mps=c.pose_filter_q_xy_mps,
+        q_theta_radps=c.pose_filter_q_theta_radps,
+    )
+    return PoseFilter(params, scn.period_s)

@@ -118,7 +118,7 @@ class AgentProcess:
             epoch=new_epoch() if epoch is None else epoch,
             timer=time.perf_counter,
         )
-        self.loop = AgentLoop(self.core, clock)
+        self.loop = AgentLoop(self.core, clock, pose_filter=assembly.pose_filter(scn))
         spec = self.core.spec
         if spec.controller == "mpc":  # a compiled solver or why not, for the deployment's log
             how = spec.mpc_compiled[1] if spec.mpc_compiled else "interpreted (as configured)"

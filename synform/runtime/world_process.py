@@ -112,7 +112,7 @@ class WorldProcess:
         self.bus = bus
         self.scn = scn
         self.emulator_pid = emulator_pid
-        spec = assembly.run_spec(scn)
+        spec = assembly.run_spec(scn)  # the world models' streams from the scenario's seed
         self.gt = GroundTruth(spec)
         self.dog = Watchdog(tuple(spec.order()), spec.period_s)
         self.drops = DropLog(log)
@@ -196,10 +196,12 @@ class WorldProcess:
         return None
 
     def _pose_reply(self, rid: str, t: float) -> tuple[str, bytes]:
-        """A pose query's reply at true time ``t`` (under the lock)."""
-        pose = self.gt.pose(rid, t)
+        """A pose query's reply at true time ``t`` (under the lock): the pose as the robot
+        measures it (``world.pose_noise``; the publications carry the true one)."""
+        self.gt.advance(t)
+        pose = self.gt.measured(rid, t)
         sensed = sense(self.gt.spec, self.gt.world, rid, t)  # the robot's range sensor
-        velocity = self.gt.world.command(rid)  # what its actuators apply: its odometry
+        velocity = self.gt.world.velocity_at(rid, t)  # what its actuators apply: its odometry
         reply = PoseMsg(rid, *pose, t, sensed, velocity=velocity)
         return wire.key_pose(self.scn.fleet, rid), wire.encode_pose(reply)
 
@@ -225,9 +227,10 @@ class WorldProcess:
                 # their held commands take them (a command sent before then moves them less
                 # than one period's worth).
                 sensed = sense(self.gt.spec, self.gt.world, cmd.robot, t_next)
-                pose_next = self.gt.pose_ahead(cmd.robot, t_next)
-                # The velocity there is the (actuated) command just applied, held until then.
-                velocity = self.gt.world.command(cmd.robot)
+                pose_next = self.gt.measured(cmd.robot, t_next)
+                # The velocity there: the (actuated) command just applied, held until then,
+                # or under motor lag and delay what the world's model says the motors reach.
+                velocity = self.gt.world.velocity_at(cmd.robot, t_next)
                 ahead = PoseMsg(cmd.robot, *pose_next, t_next, sensed, cmd.step + 1, velocity)
         if reason is not None:
             self.drops.drop(f"cmd_{reason}", key)

@@ -12,6 +12,7 @@ from pydantic import (
 )
 
 from synform.scenario.fields import Finite, NonNeg, Positive, _Strict
+from synform.scenario.world import WorldCfg
 
 
 class ClockEventCfg(_Strict):
@@ -59,6 +60,7 @@ class RobotCfg(_Strict):
     # "ideal": the world applies any command as sent (the paper); "saturate": its motors
     # clip a command to the controller's v_max_mps / w_max_radps, and the world counts it.
     actuator: Literal["ideal", "saturate"] = "ideal"
+    world: WorldCfg | None = None  # over the scenario's [world], key by key
 
     @property
     def phi_rad(self) -> float:
@@ -86,6 +88,12 @@ class ControllerCfg(_Strict):
     # assumed to stop on its last arc over stop_s; the follower stops in formation).
     stop: Literal["brake", "glide"] = "brake"
     stop_s: Positive = 2.0
+    # docs/control.md, "The pose filter": the pose the controller sees, "none" as measured.
+    pose_filter: Literal["none", "ekf"] = "none"
+    pose_filter_sigma_xy_m: Positive = 0.01  # the measurement noise the filter assumes
+    pose_filter_sigma_theta_rad: Positive = 0.01
+    pose_filter_q_xy_mps: Positive = 0.01  # how far the motion strays from the commands
+    pose_filter_q_theta_radps: Positive = 0.0005
     codegen: bool = True  # sqp: compile the solver once into the shared cache
     avoid_slots: Annotated[int, Field(ge=0, le=16)] = 4  # nearest sensed objects avoided
     safety_margin_m: NonNeg = 0.3  # wanted surface-to-surface distance to them

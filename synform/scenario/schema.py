@@ -16,6 +16,7 @@ from synform.messages import ID_PATTERN, ROBOT_ID
 from synform.scenario.fields import Positive, _Strict
 from synform.scenario.network import DelayCfg, LinkSetup, NetworkCfg, bound_problem, pattern_matches
 from synform.scenario.robots import ControllerCfg, ObstacleCfg, RobotCfg, SyncCfg
+from synform.scenario.world import WorldCfg, world_problem
 
 
 class Scenario(_Strict):
@@ -31,6 +32,7 @@ class Scenario(_Strict):
     network: NetworkCfg = NetworkCfg()
     sync: SyncCfg = SyncCfg()
     obstacles: tuple[ObstacleCfg, ...] = ()
+    world: WorldCfg | None = None  # every robot's world models (docs/scenario.md, "World")
     robots: dict[str, RobotCfg]
 
     # -- derived --------------------------------------------------------------------------
@@ -153,7 +155,16 @@ class Scenario(_Strict):
                 f"horizon or controller.extrapolation_steps"
             )
         self._check_footprints()
+        horizon_s = self.controller.horizon * self.period_s
+        problem = world_problem(self.world, {r: c.world for r, c in self.robots.items()}, horizon_s)
+        if problem:
+            raise ValueError(problem)
         return self
+
+    def robot_world(self, rid: str) -> WorldCfg | None:
+        """Robot ``rid``'s world models: its own table over the scenario's."""
+        own = self.robots[rid].world
+        return own.over(self.world) if own is not None else self.world
 
     def _check_footprints(self) -> None:
         """No robot starts overlapping another robot or an obstacle."""

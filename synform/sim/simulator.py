@@ -41,7 +41,7 @@ from synform.sim_world.records import TickRecord, WorldSamples, tick_record
 from synform.sim_world.recovery import fault_report
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.sensing import sense
-from synform.sim_world.world import World, braked
+from synform.sim_world.world import braked
 from synform.wire.fields import WireError
 from synform.wire.garbage import decoders, garbage, templates
 
@@ -146,9 +146,9 @@ class _Sim:
         self.scn, self.seed, self.plan, self.trace = scn, seed, plan, trace
         self.period = scn.period_s
         order = scn.order()
-        self.world = World({rid: assembly.initial_pose(scn, rid) for rid in order})
         self.links = assembly.build_links(scn, seed)
-        self.spec = assembly.run_spec(scn, duration_s)
+        self.spec = assembly.run_spec(scn, duration_s, seed)
+        self.world = self.spec.new_world()
         self.specs: dict[str, AgentSpec] = {rid: assembly.agent_spec(scn, rid) for rid in order}
         self.followers = {rid: [f for (s, f) in scn.links if s == rid] for rid in order}
         self.queue = EventQueue(duration_s)
@@ -187,7 +187,7 @@ class _Sim:
         agent = UnifiedAgent(self.specs[rid], epoch=epoch, timer=time.perf_counter)
         rb = _Robot(
             rid=rid,
-            loop=AgentLoop(agent, clock),
+            loop=AgentLoop(agent, clock, pose_filter=assembly.pose_filter(self.scn)),
             mono0=first_tick_mono(clock, self.period, t_s),
         )
         self.robots[rid] = rb
@@ -210,17 +210,18 @@ class _Sim:
             return  # an instant of a killed incarnation
         rid, world = rb.rid, self.world
         posed = self._connected() and not self.no_pose[rid]
-        pose = world.pose_at(rid, t) if posed else None
+        pose = world.measure(rid, t) if posed else None
         sensed = sense(self.spec, world, rid, t) if posed else ()
         inbox, pending = rb.loop.queued
-        held = world.command(rid)
+        held = world.velocity_at(rid, t)
         it = rb.loop.instant(step, rb.clock.local(t), pose, sensed, held)
         est = it.estimate
         applied = it.command is not None and self._connected()
         if self.trace is not None:
             self._trace(t, rb, it.command if applied else None, est, held, inbox, pending)
         if applied:
-            truth = pose if pose is not None else world.pose_at(rid, t)
+            truth = world.pose_at(rid, t)
+            measured = pose if world.last_measured(rid) is not None else None
             world.apply(rid, t, self.spec.robots[rid].actuate(it.command))  # type: ignore[arg-type]
             phase = None
             if est is not None and est.seq is not None:
@@ -230,7 +231,8 @@ class _Sim:
             if est is not None and est.syn_point:
                 self.events.append({"t_s": t, "robot": rid, "event": "syn_point", "seq": est.seq})
             tel = rb.loop.telemetry(it, {})
-            self.ticks[rid].append(tick_record(rid, step, t, truth, it.command, tel, phase))  # type: ignore[arg-type]
+            row = tick_record(rid, step, t, truth, it.command, tel, phase, measured)  # type: ignore[arg-type]
+            self.ticks[rid].append(row)
         if it.message is not None:
             self.seq_max[(rid, rb.epoch)] = step
             if self.emulator_up:
@@ -459,7 +461,7 @@ class _Sim:
         link_stats = {link.name: link.stats.as_dict() for link in self.links.values()}
         spec = self.spec
         if duration_s < spec.duration_s:
-            spec = assembly.run_spec(self.scn, duration_s)
+            spec = assembly.run_spec(self.scn, duration_s, self.seed)
         return SimResult(
             self.scn, spec, self.seed, duration_s, self.ticks, self.samples, counters, events,
             link_stats, self.chaos, self.world_drops, self.garbage_accepted,

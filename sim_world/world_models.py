@@ -1,0 +1,99 @@
+"""What a robot's world is made of, beyond eq. 3 (pure): its motion model, motors, slip,
+disturbances and the noise on the pose it receives; and the one small interface a motion
+model implements.
+
+A :class:`WorldModel` steps the true state ``(x, y, θ, v, ω)`` (pose and the velocity the
+robot really moves with) under the velocity its motors are asked for, over ``dt_s`` from
+true time ``t_s``. The built-in :class:`Unicycle` is eq. 3 with :mod:`motors` (lag) and
+:mod:`disturbances`; the world applies the delay, saturation and slip to a command
+before the model sees it, and :mod:`pose_noise` makes the measurement.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from synform.sim_world.disturbances import Disturbance, drift, edges
+from synform.sim_world.motors import MotorParams, lag
+from synform.sim_world.pose_noise import PoseNoiseParams
+from synform.sim_world.slip import SlipParams
+from synform.sim_world.unicycle import step_pose
+
+Motion = tuple[float, float, float, float, float]  # x, y, θ, v, ω (actuated)
+MAX_SUBSTEP_S = 0.005  # integration step under a lag or a disturbance
+
+
+class WorldModel(Protocol):
+    """A robot's true motion: ``step`` is pure (same arguments, same result)."""
+
+    def step(self, state: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
+        """The state ``dt_s`` after true time ``t_s`` while the motors are asked ``command``."""
+        ...
+
+
+@dataclass(frozen=True)
+class RobotWorld:
+    """One robot's world models (``None`` / empty: that effect is absent)."""
+
+    model: str = "unicycle"
+    pose_noise: PoseNoiseParams | None = None
+    motors: MotorParams | None = None
+    slip: SlipParams | None = None
+    disturbances: tuple[Disturbance, ...] = ()
+
+    @property
+    def ideal(self) -> bool:
+        """Nothing but eq. 3: the world takes its exact path (numbers as without models)."""
+        return (
+            self.model == "unicycle"
+            and self.pose_noise is None
+            and self.motors is None
+            and self.slip is None
+            and not self.disturbances
+        )
+
+    def build(self) -> WorldModel:
+        """The motion model (only the built-in ``unicycle`` so far; the scenario refuses
+        any other name)."""
+        return Unicycle(self.motors or MotorParams(), self.disturbances)
+
+
+class Unicycle:
+    """Eq. 3 with first-order motors and drift disturbances (exact arcs without either)."""
+
+    def __init__(self, motors: MotorParams, disturbances: Sequence[Disturbance] = ()) -> None:
+        self.motors = motors
+        self.disturbances = tuple(disturbances)
+        self._edges = edges(self.disturbances)
+        self._exact = motors.tau_v_s <= 0.0 and motors.tau_w_s <= 0.0 and not self.disturbances
+
+    def step(self, state: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
+        if dt_s <= 0.0:
+            return state
+        if self._exact:
+            return (*step_pose(*state[:3], *command, dt_s), *command)
+        cuts = [e for e in self._edges if t_s < e < t_s + dt_s]
+        t = t_s
+        for end in (*cuts, t_s + dt_s):
+            state = self._substeps(state, command, t, end - t)
+            t = end
+        return state
+
+    def _substeps(self, s: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
+        """Within one disturbance window: steps of at most ``MAX_SUBSTEP_S``, each an arc at
+        the lag's exact mean velocity, plus the drift at the step's start."""
+        n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
+        h = dt_s / n
+        x, y, th, v, w = s
+        cv, cw = command
+        m = self.motors
+        for i in range(n):
+            v_mean, v = lag(v, cv, m.tau_v_s, h)
+            w_mean, w = lag(w, cw, m.tau_w_s, h)
+            dx, dy = drift(self.disturbances, t_s + i * h, x, y)
+            x, y, th = step_pose(x, y, th, v_mean, w_mean, h)
+            x, y = x + dx * h, y + dy * h
+        return x, y, th, v, w
