@@ -31,8 +31,8 @@ _H = np.hstack([np.eye(3), np.zeros((3, 2))])
 class PoseFilterParams:
     sigma_xy_m: float = 0.01  # what the filter assumes of the measured position
     sigma_theta_rad: float = 0.01
-    q_xy_mps: float = 0.01
-    q_theta_radps: float = 0.0005
+    q_xy_mps: float = 0.003
+    q_theta_radps: float = 0.0002
     q_v_mps2: float = 0.5
     q_w_radps2: float = 0.5
     tau_s: float = 0.0  # the motors' lag the filter assumes (0: ideal actuators)

@@ -42,6 +42,7 @@ class TickRecord:
 
 
 TICK_FIELDS = tuple(f.name for f in fields(TickRecord))
+MEASURED_FIELDS = ("x_meas", "y_meas", "theta_meas")  # absent from run folders before them
 
 
 def tick_record(

@@ -92,8 +92,8 @@ class ControllerCfg(_Strict):
     pose_filter: Literal["none", "ekf"] = "none"
     pose_filter_sigma_xy_m: Positive = 0.01  # the measurement noise the filter assumes
     pose_filter_sigma_theta_rad: Positive = 0.01
-    pose_filter_q_xy_mps: Positive = 0.01  # how far the motion strays from the commands
-    pose_filter_q_theta_radps: Positive = 0.0005
+    pose_filter_q_xy_mps: Positive = 0.003  # how far the motion strays from the commands
+    pose_filter_q_theta_radps: Positive = 0.0002
     codegen: bool = True  # sqp: compile the solver once into the shared cache
     avoid_slots: Annotated[int, Field(ge=0, le=16)] = 4  # nearest sensed objects avoided
     safety_margin_m: NonNeg = 0.3  # wanted surface-to-surface distance to them

@@ -17,7 +17,7 @@ import numpy as np
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import scenario_from_dict
 from synform.scenario.schema import Scenario
-from synform.sim_world.records import TICK_FIELDS
+from synform.sim_world.records import MEASURED_FIELDS, TICK_FIELDS
 
 TEXT_FIELDS = ("robot", "action", "status")
 BOOL_FIELDS = ("syn_point",)
@@ -107,7 +107,9 @@ def _columns(
 
 
 def _robot_series(path: Path) -> RobotSeries:
-    rows = _csv(path, TICK_FIELDS, allow_empty=True)  # a robot that never ticked
+    required = tuple(f for f in TICK_FIELDS if f not in MEASURED_FIELDS)
+    rows = _csv(path, required, allow_empty=True)  # a robot that never ticked
+    rows = [{**dict.fromkeys(MEASURED_FIELDS, ""), **r} for r in rows]  # older run folders
     num = _columns(path, rows, NUMBER_FIELDS)
     if not np.all(np.isfinite(num["t_true_s"])):
         raise RunFolderError(f"{path}: column 't_true_s' must be a finite number on every row")
