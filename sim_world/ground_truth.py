@@ -158,7 +158,9 @@ class GroundTruth:
         self._last[rid] = (cmd.epoch, cmd.step)
         self.watchdog_stops.discard(rid)
         if t_s <= self.duration_s + 1e-9:
-            tick = _Tick(t_s, pose, (cmd.v_mps, cmd.w_radps), None, self.world.last_measured(rid))
+            # The pose delivered for this instant (an older one: the instant had none).
+            measured = self.world.last_measured(rid, t_s - self.spec.period_s / 2)
+            tick = _Tick(t_s, pose, (cmd.v_mps, cmd.w_radps), None, measured)
             tick.telemetry = self._early.pop((rid, cmd.epoch, cmd.step), None)
             self._ticks[rid][(cmd.epoch, cmd.step)] = tick
             self._tick_keys[rid].append((cmd.epoch, cmd.step))  # a key comes once (not stale)

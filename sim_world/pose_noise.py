@@ -71,9 +71,9 @@ class PoseNoise:
         return self._last[1]
 
     @property
-    def last(self) -> Pose | None:
-        """The last measurement made (None before the first)."""
-        return None if self._last is None else self._last[1]
+    def last(self) -> tuple[float, Pose] | None:
+        """(true time, measured pose) of the last measurement (None before the first)."""
+        return self._last
 
     def state(self) -> dict[str, Any]:
         return {

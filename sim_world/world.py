@@ -115,10 +115,12 @@ class World:
         m = self._models.get(rid)
         return pose if m is None or m.noise is None else m.noise.measure(t_s, pose)
 
-    def last_measured(self, rid: str) -> Pose | None:
-        """The last pose :meth:`measure` gave robot ``rid`` with pose noise (None without)."""
+    def last_measured(self, rid: str, since_s: float = -math.inf) -> Pose | None:
+        """The last pose :meth:`measure` gave robot ``rid`` with pose noise, if it was for a
+        true time from ``since_s`` on (None without noise, or if older)."""
         m = self._models.get(rid)
-        return None if m is None or m.noise is None else m.noise.last
+        last = None if m is None or m.noise is None else m.noise.last
+        return None if last is None or last[0] < since_s else last[1]
 
     def command(self, rid: str) -> tuple[float, float]:
         return self._bodies[rid].command
