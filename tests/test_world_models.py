@@ -17,16 +17,22 @@ from __future__ import annotations
 
 import math
 
+import msgpack
 import numpy as np
 import pytest
 
-from synform.messages import Sensed
+from synform import assembly
+from synform.messages import CommandMsg, Sensed
+from synform.scenario.loading import load_scenario, resolve_scenario
+from synform.sim_world.checkpoint import Checkpointer, restore
 from synform.sim_world.disturbances import Disturbance
+from synform.sim_world.ground_truth import GroundTruth
 from synform.sim_world.motors import MotorParams
 from synform.sim_world.pose_noise import PoseNoiseParams
 from synform.sim_world.run_spec import RobotSpec, RunSpec
 from synform.sim_world.sensing import sense
 from synform.sim_world.slip import SlipParams
+from synform.sim_world.watchdog import Watchdog
 from synform.sim_world.world import World
 from synform.sim_world.world_models import RobotWorld
 
@@ -174,3 +180,47 @@ def test_the_range_sensor_places_what_it_sees_through_the_measured_pose() -> Non
     assert np.allclose(np.array([seen.x_m - mx, seen.y_m - my]), rot @ rel_true)
     assert math.hypot(seen.vx_mps, seen.vy_mps) == pytest.approx(1.0)
     assert isinstance(seen, Sensed)
+
+
+def test_a_checkpointed_ground_truth_resumes_the_models_streams() -> None:
+    """Through the world process's checkpoint (msgpack, as written to disk): a restored
+    world measures, slips and lags exactly as one that never stopped."""
+    world = (
+        "world={pose_noise={sigma_xy_m=0.01, sigma_theta_rad=0.01, tau_s=0.3, outlier_p=0.05,"
+        " outlier_m=0.3}, motors={tau_v_s=0.2, tau_w_s=0.2, delay_s=0.05},"
+        " slip={sigma_v_frac=0.05, sigma_w_frac=0.05}}"
+    )
+    spec = assembly.run_spec(load_scenario(resolve_scenario("chaos_trio"), [world]))
+    robots = tuple(spec.order())
+
+    def drive(gt: GroundTruth, k0: int, k1: int) -> list:
+        out = []
+        for k in range(k0, k1):
+            t = k * DT
+            for i, rid in enumerate(robots):
+                tc = t + 0.01 * (i + 1)
+                assert gt.command(CommandMsg(rid, 1, k, 0.5 + 0.1 * i, 0.2, DT), tc) is None
+                out.append((gt.measured(rid, t + DT), gt.world.velocity_at(rid, t + DT)))
+        return out
+
+    gt = GroundTruth(spec)
+    drive(gt, 0, 20)
+    chunk_fn, head = Checkpointer("s").take(gt, Watchdog(robots, DT), {})
+
+    def wire(obj: object) -> object:
+        return msgpack.unpackb(msgpack.packb(obj, use_bin_type=True), raw=False)
+
+    back = restore(spec, wire(head), [wire(chunk_fn())], "s").gt
+    assert drive(back, 20, 40) == drive(gt, 20, 40)
+
+
+def test_a_pose_delivered_ahead_is_where_the_lagging_robot_will_be() -> None:
+
+    motors = "world.motors={tau_v_s=0.3, tau_w_s=0.3, delay_s=0.05}"
+    gt = GroundTruth(assembly.run_spec(load_scenario(resolve_scenario("chaos_trio"), [motors])))
+    for k in range(10):
+        gt.command(CommandMsg("f1", 1, k, 1.0, 0.5, DT), k * DT + 0.002)
+        ahead = gt.pose_ahead("f1", (k + 1) * DT)
+        v_ahead = gt.world.velocity_at("f1", (k + 1) * DT)
+        assert gt.pose("f1", (k + 1) * DT) == ahead
+        assert v_ahead != (1.0, 0.5) and v_ahead == gt.world.velocity_at("f1", (k + 1) * DT)
