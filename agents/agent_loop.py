@@ -134,6 +134,13 @@ class AgentLoop:
         """(messages in the inbox, pending clock faults): both bounded."""
         return len(self._inbox), len(self._clock_faults)
 
+    @property
+    def counters(self) -> dict[str, int]:
+        """The loop's own counts for the telemetry: ``pose_outliers``, measured poses the
+        filter rejected (once non-zero)."""
+        n = self.pose_filter.rejected if self.pose_filter is not None else 0
+        return {"pose_outliers": n} if n else {}
+
     # -- one instant -------------------------------------------------------------------------
 
     def instant(

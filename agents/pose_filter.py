@@ -11,8 +11,10 @@ Process noise: position and heading rates off the model by ``q_xy`` (m/s) and ``
 (rad/s), velocities by ``q_v`` (m/s²) and ``q_ω`` (rad/s²), white. Measurement: the
 pose, with deviations σ_xy and σ_θ. A measurement whose Mahalanobis distance exceeds the
 gate (χ² with 3 degrees of freedom at 1 − 1e-4: 21.1) is an outlier: not used, counted
-(``rejected``); the pose goes on by the prediction. A gap longer than ``reset_s`` (a long
-blind spell, a restart) starts over from the next measurement.
+(``rejected``); the pose goes on by the prediction. An outlier is one measurement (a
+marker swap): after ``max_rejected`` in a row the filter is what is wrong (the motion left
+its model), and it starts over from the measurement. So does a gap longer than
+``reset_s`` (a long blind spell, a restart).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 from synform.sim_world.motors import lag
 
 _H = np.hstack([np.eye(3), np.zeros((3, 2))])
+_I5 = np.eye(5)
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,7 @@ class PoseFilterParams:
     tau_s: float = 0.0  # the motors' lag the filter assumes (0: ideal actuators)
     gate: float = 21.1  # χ²₃ at 1 − 1e-4
     reset_s: float = 1.0
+    max_rejected: int = 2  # outliers in a row before the filter starts over
 
 
 def _wrap(a: float) -> float:
@@ -52,13 +56,14 @@ class PoseFilter:
         self.period_s = period_s
         p = params
         self._r = np.diag([p.sigma_xy_m**2, p.sigma_xy_m**2, p.sigma_theta_rad**2])
-        self._q_rate = np.array(
+        self._q_rate = np.diag(
             [p.q_xy_mps**2, p.q_xy_mps**2, p.q_theta_radps**2, p.q_v_mps2**2, p.q_w_radps2**2]
         )
         self.x: np.ndarray | None = None  # the state; None before the first measurement
         self.p = np.zeros((5, 5))
         self.step: int | None = None  # of the state
         self.rejected = 0  # outliers not used
+        self._in_a_row = 0
 
     def _predict(self, step: int, command: tuple[float, float]) -> None:
         assert self.x is not None and self.step is not None
@@ -73,13 +78,13 @@ class PoseFilter:
         a = th + 0.5 * w * dt
         c, s = math.cos(a), math.sin(a)
         self.x = np.array([x + v * dt * c, y + v * dt * s, th + w * dt, v1, w1])
-        f = np.eye(5)
+        f = _I5.copy()
         f[0, 2], f[1, 2] = -v * dt * s, v * dt * c
         f[0, 3], f[1, 3] = beta * dt * c, beta * dt * s
         f[0, 4], f[1, 4] = -0.5 * v * dt * dt * s * beta, 0.5 * v * dt * dt * c * beta
         f[2, 4] = beta * dt
         f[3, 3] = f[4, 4] = decay
-        self.p = f @ self.p @ f.T + np.diag(self._q_rate * dt)
+        self.p = f @ self.p @ f.T + self._q_rate * dt
         self.step = step
 
     def update(
@@ -88,7 +93,9 @@ class PoseFilter:
         """The filtered pose at instant ``step``, given the measured ``pose`` there and the
         command applied since the previous instant."""
         gap = None if self.step is None else (step - self.step) * self.period_s
-        if self.x is None or gap is None or gap > self.params.reset_s or gap < 0.0:
+        lost = self._in_a_row >= self.params.max_rejected
+        if self.x is None or gap is None or gap > self.params.reset_s or gap < 0.0 or lost:
+            self._in_a_row = 0
             self.x = np.array([*pose, *command], dtype=float)
             self.p = np.diag([*np.diag(self._r), 0.0, 0.0])
             self.step = step
@@ -101,10 +108,12 @@ class PoseFilter:
         s_inv = np.linalg.inv(s)
         if float(nu @ s_inv @ nu) > self.params.gate:
             self.rejected += 1
+            self._in_a_row += 1
         else:
+            self._in_a_row = 0
             k = self.p @ _H.T @ s_inv
             self.x = self.x + k @ nu
-            self.p = (np.eye(5) - k @ _H) @ self.p
+            self.p = (_I5 - k @ _H) @ self.p
         x, y, th = self.x[:3].tolist()
         return x, y, th
 

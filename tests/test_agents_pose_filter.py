@@ -65,3 +65,13 @@ def test_a_heading_that_crosses_pi_is_followed_without_a_jump() -> None:
     f.update(0, (0.0, 0.0, math.pi - 0.01), (0.0, 0.0))
     _, _, th = f.update(1, (0.0, 0.0, -math.pi + 0.01), (0.0, 0.2))
     assert abs(math.remainder(th - math.pi, math.tau)) < 0.03
+
+
+def test_a_filter_that_rejects_every_measurement_starts_over_from_the_third() -> None:
+    f = PoseFilter(PoseFilterParams(), DT)
+    f.update(0, (0.0, 0.0, 0.0), (0.0, 0.0))
+    moved = (2.0, 0.0, 0.0)  # the robot was carried off: no model explains it
+    f.update(1, moved, (0.0, 0.0))
+    f.update(2, moved, (0.0, 0.0))
+    assert f.rejected == 2
+    assert f.update(3, moved, (0.0, 0.0)) == moved

@@ -371,6 +371,7 @@ class AgentProcess:
         """Telemetry of one instant."""
         counters = {
             **self.core.counters,
+            **self.loop.counters,
             "decode_errors": 0,
             **self.drops.counts,
             "solver_failures": self.core.solver_failures,

@@ -453,6 +453,7 @@ class _Sim:
         counters = {}
         for rid, rb in self.robots.items():
             c = dict(rb.agent.counters)
+            c.update(rb.loop.counters)
             c.update(rb.drops)
             c.setdefault("decode_errors", 0)
             c["solver_failures"] = rb.agent.solver_failures
