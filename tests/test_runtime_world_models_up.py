@@ -2,11 +2,13 @@
 the real-time world's tick CSVs have the configured pose noise.
 
 The bound. Per axis the residuals of n instants (every robot's, white noise of deviation
-σ) have a sample variance with |s²/σ² − 1| ≤ z·√(2/(n − 1)) at 1 − 1e-4 (z = 3.89). In
+σ) have a sample variance with |s²/σ² − 1| ≤ z·√(2/(n − 1)); six such checks (mean and
+variance of x, y, θ) together hold at 1 − 1e-4 with z = 4.3 (two-sided 1.7e-5 each). In
 the real-time world a row's true pose is taken when the command arrives, a trip of a few
-ms after the instant the measured pose is for; at most v_max = 2 m/s, so the motion adds
-at most (2 m/s × 0.01 s)² = 4e-4 m² per sample in the worst case — negligible against a
-σ of 0.2 m (1 %), and added to the bound. A row whose instant had no delivered pose has
+ms after the instant the measured pose is for; at v_max = 2 m/s a trip of 10 ms adds at
+most (2 m/s × 0.01 s)² = 4e-4 m² to a sample — 1 % of σ² for σ = 0.2 m, added to the
+bound (a rare longer trip under load moves a few samples by more, which the variance's
+margin of ±27 % at n = 400 absorbs). A row whose instant had no delivered pose has
 no measured pose (empty cells) and is left out. The mean: |mean| ≤ z·σ/√n + 0.02 m.
 """
 
@@ -27,7 +29,7 @@ pytestmark = pytest.mark.realtime
 LONG_RUN_S = 40  # about how long this module runs (conftest orders the longest first)
 
 SIGMA_XY, SIGMA_TH = 0.2, 0.2
-Z = 3.89
+Z = 4.3  # six checks at 1.7e-5 each: 1 − 1e-4 together
 MOTION_M = 2.0 * 0.01  # v_max × the world's worst command trip counted here
 
 
