@@ -8,12 +8,18 @@ so a change that loses the margin fails here first.
 
 from __future__ import annotations
 
+import csv
 import math
+import shutil
 
+import numpy as np
 import pytest
 
+from synform.observe.report.run_data import load_run
+from synform.observe.run_folder import read_ticks, write_run
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.sim.simulator import simulate
+from synform.sim_world.records import MEASURED_FIELDS
 
 NOISE = "world.pose_noise={sigma_xy_m=0.01, sigma_theta_rad=0.01}"
 
@@ -61,3 +67,20 @@ def test_models_that_change_nothing_give_the_ideal_worlds_numbers() -> None:
     ideal = simulate(load_scenario(resolve_scenario("default")), duration_s=8.0)
     modelled = simulate(load_scenario(resolve_scenario("default"), [zero]), duration_s=8.0)
     assert modelled.samples.formation_error_m == ideal.samples.formation_error_m
+
+
+def test_tick_csvs_carry_the_measured_pose_and_older_folders_still_read(tmp_path) -> None:
+    scn = load_scenario(resolve_scenario("default"), ["world.pose_noise={sigma_xy_m=0.01}"])
+    res = simulate(scn, duration_s=2.0)
+    write_run(tmp_path / "new", scn, res.metrics, res.ticks, res.samples, res.events)
+    row = read_ticks(tmp_path / "new", "f1")[-1]
+    assert float(row["x_meas"]) != float(row["x"])
+    # A run folder from before the columns existed: the report reads them as empty.
+    old = tmp_path / "old"
+    shutil.copytree(tmp_path / "new", old)
+    for path in (old / "ticks").glob("*.csv"):
+        rows = list(csv.reader(path.open(newline="")))
+        with path.open("w", newline="") as fh:
+            csv.writer(fh).writerows(r[: -len(MEASURED_FIELDS)] for r in rows)
+    data = load_run(old)
+    assert np.all(np.isnan(data.ticks["f1"].num["x_meas"]))
