@@ -21,6 +21,7 @@ from synform.scenario import plugins
 from synform.scenario.fields import Positive, _Strict
 from synform.scenario.network import DelayCfg, LinkSetup, NetworkCfg, bound_problem, pattern_matches
 from synform.scenario.robots import ControllerCfg, ObstacleCfg, RobotCfg, SyncCfg
+from synform.scenario.world import WorldCfg, world_problem
 
 BUILTIN_CONTROLLERS = ("mpc", "io_linearization")
 
@@ -38,6 +39,7 @@ class Scenario(_Strict):
     network: NetworkCfg = NetworkCfg()
     sync: SyncCfg = SyncCfg()
     obstacles: tuple[ObstacleCfg, ...] = ()
+    world: WorldCfg | None = None  # every robot's world models (docs/scenario.md, "World")
     robots: dict[str, RobotCfg]
     # Folders (relative to the scenario's file) put ahead on sys.path for its plugins.
     plugin_paths: tuple[str, ...] = ()
@@ -174,6 +176,10 @@ class Scenario(_Strict):
                 f"horizon or controller.extrapolation_steps"
             )
         self._check_footprints()
+        horizon_s = self.controller.horizon * self.period_s
+        problem = world_problem(self.world, {r: c.world for r, c in self.robots.items()}, horizon_s)
+        if problem:
+            raise ValueError(problem)
         return self
 
     def _resolve_plugins(self) -> None:
@@ -196,6 +202,11 @@ class Scenario(_Strict):
                 if key == "delay" and r.leader is None:
                     continue  # the root estimates no leader
                 self._plugins[field] = plugins.resolve(name, kind, field, builtin)
+
+    def robot_world(self, rid: str) -> WorldCfg | None:
+        """Robot ``rid``'s world models: its own table over the scenario's."""
+        own = self.robots[rid].world
+        return own.over(self.world) if own is not None else self.world
 
     def _check_footprints(self) -> None:
         """No robot starts overlapping another robot or an obstacle."""
