@@ -1,10 +1,11 @@
-"""Alg. 2 (ordered buffer) on hand-built sequences, with one shared clock."""
+"""Alg. 2 (ordered buffer) on hand-built sequences: one shared clock, or two (timed_link)."""
 
 from __future__ import annotations
 
 import numpy as np
-from delay_fixtures import PERIOD, arrivals, params, target_step
+from delay_fixtures import PERIOD, TimedTick, arrivals, params, target_step, timed_link
 
+from synform.agents.clock import SkewedClock
 from synform.agents.delay import Status
 from synform.agents.delay.alg2_ordered_buffer import OrderedBuffer
 
@@ -71,3 +72,34 @@ def test_a_clock_offset_misplaces_every_message() -> None:
     ests = run(buf, arrivals(delays, stime_offset_s=-1.37), range(60))
     used = [(r, e) for r, e in enumerate(ests) if e.state is not None]
     assert used and all(target_step(e.state) != r for r, e in used)
+
+
+def run_timed(buf: OrderedBuffer, ticks: list[TimedTick]) -> list:
+    return [buf.tick(tk.step, tk.local_s, tk.inbox) for tk in ticks]
+
+
+def test_a_receiver_lagging_60_ms_with_every_delay_at_the_bound_does_not_lag_a_ring() -> None:
+    """Eq. 21 reads 6 periods for a D̄ = 5 message seen 60 ms after it arrived; eq. 22's
+    modulo would file it as a zero delay (a whole ring behind, every estimate fresh).
+    Clamped to D̄, the follower lags only the 60 ms of phase."""
+    receiver = SkewedClock(offset_s=0.04)  # samples at true 0.06, 0.16, ...: 60 ms behind
+    ticks = timed_link(80, lambda seq: 5 * PERIOD, receiver=receiver)
+    buf = OrderedBuffer(params(0, 5))
+    ests = run_timed(buf, ticks)
+    used = [(tk, e) for tk, e in zip(ticks, ests, strict=True) if e.state is not None]
+    assert len(used) > 70 and all(e.status is Status.FRESH for _, e in used)
+    for tk, e in used:
+        assert -1.0 < target_step(e.state) - tk.sender_step <= 0.0, (tk.step, e)
+    assert buf.counters["delay_above_bound"] == 1 and buf.counters["delay_below_bound"] == 0
+
+
+def test_a_reading_below_the_minimum_is_clamped_to_it_and_then_right() -> None:
+    """A receiver clock 0.3 s behind reads a 2-period message as −1 periods old; with
+    D = 2 the clamp files it exactly."""
+    ticks = timed_link(60, lambda seq: 2 * PERIOD, receiver=SkewedClock(offset_s=-0.3))
+    buf = OrderedBuffer(params(2, 5))
+    ests = run_timed(buf, ticks)
+    used = [(tk, e) for tk, e in zip(ticks, ests, strict=True) if e.state is not None]
+    assert len(used) > 50
+    assert all(abs(target_step(e.state) - tk.sender_step) < 1e-6 for tk, e in used)
+    assert buf.counters["delay_below_bound"] == 1 and buf.counters["delay_above_bound"] == 0

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from delay_fixtures import PERIOD, arrivals, params, target_step
+import pytest
+from delay_fixtures import PERIOD, TimedTick, arrivals, jittered, params, target_step, timed_link
 
+from synform.agents.clock import SkewedClock
 from synform.agents.delay import Status
 from synform.agents.delay.alg3_syn_point import SynPointBuffer
 
@@ -75,3 +77,53 @@ def test_new_sender_epoch_restarts_alignment() -> None:
     stale = arrivals({29: 1}, epoch=0)[30]
     buf.tick(32, 3.2, stale)
     assert buf.counters["old_epoch"] == 1
+
+
+def whole_periods(seed: int, dmin: int, dmax: int):
+    rng = np.random.default_rng(seed)
+    table = rng.integers(dmin, dmax + 1, size=100_000)
+    return lambda seq: float(table[seq]) * PERIOD
+
+
+def lag_steps(tk: TimedTick, est) -> float:
+    """How far the estimate's instant trails the sender's true step (periods)."""
+    return tk.sender_step - target_step(est.state)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_syn_point_under_any_phase_lags_by_less_than_one_period_never_ahead(seed) -> None:
+    """Phases offset by a random fraction of δ, jittered delays within [D, D̄]: at every
+    syn point the estimate trails the sender by the phase difference, in [0, δ)."""
+    rng = np.random.default_rng(seed)
+    receiver = SkewedClock(offset_s=float(rng.uniform(-5.0, 5.0)))
+    sender = SkewedClock(offset_s=float(rng.uniform(-5.0, 5.0)))
+    delay = whole_periods(seed, 1, 5) if seed % 2 else jittered(seed, 0.1, 0.5)
+    ticks = timed_link(3000, delay, sender=sender, receiver=receiver)
+    buf = SynPointBuffer(params(1, 5))
+    syn = []
+    for tk in ticks:
+        est = buf.tick(tk.step, tk.local_s, tk.inbox)
+        if est.syn_point:
+            syn.append(lag_steps(tk, est))
+    phase = (receiver.offset_s - sender.offset_s) / PERIOD
+    expected = (-phase) % 1.0  # the receiver samples this fraction of δ after the sender
+    assert syn, "no syn point in 300 s"
+    assert all(-1e-6 <= lag < 1.0 for lag in syn), syn
+    assert np.allclose(syn, expected, atol=1e-6) or np.allclose(syn, expected - 1.0, atol=1e-6)
+    assert buf.counters["syn_realign"] == 0 and buf.counters["syn_shift"] == 0
+
+
+def test_drift_across_a_period_moves_the_alignment_by_one_counted() -> None:
+    """A receiver 2000 ppm fast gains a period every 50 s: each crossing shows as one
+    syn point moving idx by one (``syn_shift``), and each syn point still lags in [0, δ)."""
+    ticks = timed_link(2000, whole_periods(7, 1, 5), receiver=SkewedClock(drift_ppm=2000.0))
+    buf = SynPointBuffer(params(1, 5))
+    lags = [
+        lag_steps(tk, est)
+        for tk in ticks
+        if (est := buf.tick(tk.step, tk.local_s, tk.inbox)).syn_point
+    ]
+    assert len(lags) > 20
+    assert all(-1e-6 <= lag < 1.0 for lag in lags), lags
+    assert 3 <= buf.counters["syn_shift"] <= 4  # 200 s · 2000 ppm = 0.4 s: four crossings
+    assert buf.counters["syn_realign"] == 0

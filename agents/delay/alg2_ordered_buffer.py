@@ -3,6 +3,14 @@
 Trusts that sender and receiver clocks agree: the first message's delay is measured from
 its ``stime`` (eq. 21). With asynchronous clocks that measurement is wrong by the clock
 offset and the follower tracks the wrong instant -- the motivation for Alg. 3.
+
+The paper's gap: eq. 21 can give ``d_i > D̄`` (or ``< D``) although every delay is within
+its bounds: it rounds the age of the message at the receiver's instant, and that instant
+lies up to one period after the arrival (the two robots sample at different phases). Eq.
+22's modulo then files a ``D̄ + 1`` as a zero delay, and the follower runs a whole ring
+behind with every estimate fresh. Here ``d_i`` is clamped into ``[D, D̄]`` and counted
+(``delay_above_bound``, ``delay_below_bound``; docs/sync.md, "Alg. 2 and Alg. 3 hold
+their bounds").
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ class OrderedBuffer(RingSource):
             m = rec.msg
             if self.pos is None:  # line 4: the first message received
                 d_i = math.floor((local_time_s - m.stime_s + 0.5 * delta) / delta)  # eq. 21
+                d_i = self._clamp_delay(d_i)
                 pos_i = (self.idx + dmax - d_i) % size  # eq. 22
                 self.pos, self.seq = pos_i, m.seq  # lines 6-7
                 self.seq_at_idx = m.seq - (pos_i - self.idx) % size

@@ -76,6 +76,17 @@ class RingSource(LeaderSource):
         """The message meant for "now" is the one sent D̄ periods ago: use its traj[D̄]."""
         return self.params.dmax_steps
 
+    def _clamp_delay(self, d_i: int) -> int:
+        """A delay in periods (eq. 21) held to ``[D, D̄]``; a reading outside is counted."""
+        p = self.params
+        if d_i > p.dmax_steps:
+            self.counters["delay_above_bound"] += 1
+            return p.dmax_steps
+        if d_i < p.dmin_steps:
+            self.counters["delay_below_bound"] += 1
+            return p.dmin_steps
+        return d_i
+
     def _store(self, pos: int, msg: StateMsg) -> None:
         assert self.seq_at_idx is not None
         ahead = msg.seq - self.seq_at_idx
