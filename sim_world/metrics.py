@@ -2,6 +2,9 @@
 
 * formation error of follower i: distance from its true position to the eq. 5 slot
   computed from its leader's true pose at the same true time;
+* chain error: distance to its slot composed down the tree from the root's true pose
+  (eq. 5 applied link by link to the slots, not to the robots), so errors that add up
+  along a chain show;
 * settle time: first time after which that error stays below the threshold to the end;
 * steady-state error: RMS over the last ``steady_window_s``;
 * largest error after first settling: from the first sample below the threshold on;
@@ -9,8 +12,10 @@
   sampling instants of one run of the agent (the first one measured from rest); never
   across a gap (skipped or blind instants, an outage) or a restart, where the robot's
   velocity in between is not the last command's;
-* sync: first instant with ``|phase error| < δ`` -- the leader state used was predicted
-  for a true time less than one period away from now.
+* sync: the start of a sustained alignment, ``|phase error| < δ`` (the leader state used
+  was predicted for a true time less than one period away from now) at every instant for
+  ``SUSTAIN_S``, or from there to the end of the run; then the phase error's spread and
+  maximum, and the misaligned stretches (outages) after it.
 """
 
 from __future__ import annotations
@@ -25,12 +30,19 @@ from synform.sim_world.footprints import footprint_report
 from synform.sim_world.records import TickRecord, WorldSamples
 from synform.sim_world.run_spec import RunSpec
 
+CHAIN = "chain_error_"  # the chain error's figures: the per-link ones, prefixed
 # Modes that aim at the leader's state for now.
 SYNC_MODES = ("buffer", "syn_point", "envelope", "none")
 
 
+SUSTAIN_S = 5.0  # an alignment is sustained when it holds this long (or to the end)
+
+
 def settle_time_s(t: np.ndarray, err: np.ndarray, threshold_m: float) -> float | None:
-    """First sample time after which ``err`` stays below ``threshold_m``; None if never."""
+    """First sample time after which ``err`` stays below ``threshold_m``; None if never
+    (or no samples)."""
+    if err.size == 0:
+        return None
     above = np.nonzero(err >= threshold_m)[0]
     if above.size == 0:
         return float(t[0])
@@ -45,8 +57,103 @@ def max_error_after_settle_m(err: np.ndarray, threshold_m: float) -> float | Non
 
 
 def steady_rms_m(t: np.ndarray, err: np.ndarray, window_s: float) -> float | None:
+    """RMS of ``err`` over the last ``window_s`` of the series; None without samples."""
+    if err.size == 0:
+        return None
     sel = err[t >= t[-1] - window_s]
-    return float(np.sqrt(np.mean(sel**2))) if sel.size else None
+    return float(np.sqrt(np.mean(sel**2)))
+
+
+def sustained_start(t: np.ndarray, good: np.ndarray, sustain_s: float) -> int | None:
+    """Index of the first sample that begins a run of ``good`` samples spanning at least
+    ``sustain_s`` (first to last sample of the run), or lasting to the end; None if none."""
+    start = None
+    for i, g in enumerate(good):
+        if not g:
+            start = None
+            continue
+        if start is None:
+            start = i
+        if t[i] - t[start] >= sustain_s - 1e-9:
+            return start
+    return start  # a run that reached the end (None if the last sample is bad)
+
+
+def longest_run_s(t: np.ndarray, bad: np.ndarray, period_s: float) -> tuple[float, int, bool]:
+    """Longest run of ``bad`` samples (from its first to the next good one, or to one
+    period past the last sample), how many runs there are, and whether the longest is
+    open at the end."""
+    best, runs, open_end, start = 0.0, 0, False, None
+    for i, b in enumerate(bad):
+        if b and start is None:
+            start, runs = t[i], runs + 1
+        elif not b and start is not None:
+            best, start = max(best, float(t[i] - start)), None
+    if start is not None:
+        run = float(t[-1] - start) + period_s
+        if run >= best:
+            best, open_end = run, True
+    return best, runs, open_end
+
+
+def chain_errors_m(spec: RunSpec, samples: WorldSamples) -> dict[str, np.ndarray]:
+    """Per follower, the distance to its slot composed from the root's true pose (eq. 5
+    from slot to slot down the tree), on the ground-truth grid."""
+    slots: dict[str, np.ndarray] = {}
+    out: dict[str, np.ndarray] = {}
+    for rid in spec.order():  # leaders before their followers
+        poses = np.asarray(samples.poses.get(rid, ()), dtype=float).reshape(-1, 3)
+        r = spec.robots[rid]
+        if r.leader is None or r.leader not in slots:
+            slots[rid] = poses
+            continue
+        lead = slots[r.leader]
+        ang = r.phi_rad + lead[:, 2]
+        slot = np.column_stack(
+            (lead[:, 0] - r.rho_m * np.cos(ang), lead[:, 1] - r.rho_m * np.sin(ang), lead[:, 2])
+        )
+        slots[rid] = slot
+        out[rid] = np.hypot(poses[:, 0] - slot[:, 0], poses[:, 1] - slot[:, 1])
+    return out
+
+
+def error_figures(
+    t: np.ndarray, err: np.ndarray, spec: RunSpec, prefix: str = ""
+) -> dict[str, float | None]:
+    """The settle figures of one error series (keys prefixed for the chain error)."""
+    th = spec.settle_threshold_m
+    final = prefix + ("final_m" if prefix else "final_error_m")
+    after = prefix + ("max_after_settle_m" if prefix else "max_error_after_settle_m")
+    return {
+        f"{prefix}settle_time_s": settle_time_s(t, err, th),
+        f"{prefix}steady_rms_m": steady_rms_m(t, err, spec.steady_window_s),
+        final: float(err[-1]) if err.size else None,
+        after: max_error_after_settle_m(err, th),
+    }
+
+
+def sync_figures(ticks: Sequence[TickRecord], period_s: float) -> dict[str, float | int | None]:
+    """Sync time (the start of a sustained alignment), then the phase error ≥ 10 s later
+    and the outages after it (docs/metrics.md)."""
+    out: dict[str, float | int | None] = {
+        "sync_time_s": None,
+        "sync_outages": None,
+        "sync_max_outage_s": None,
+    }
+    t = np.array([k.t_true_s for k in ticks])
+    phase = np.array([math.inf if k.phase_error_s is None else abs(k.phase_error_s) for k in ticks])
+    start = sustained_start(t, phase < period_s, SUSTAIN_S)
+    if start is None:
+        return out
+    out["sync_time_s"] = float(t[start])
+    longest, runs, _ = longest_run_s(t[start:], phase[start:] >= period_s, period_s)
+    out["sync_outages"], out["sync_max_outage_s"] = runs, longest
+    late = phase[(t >= t[start] + 10.0) & np.isfinite(phase)].tolist()
+    if late:
+        for q in (50, 90):
+            out[f"phase_error_ms_p{q}_after_10s"] = 1e3 * float(np.percentile(late, q))
+        out["phase_error_ms_max_after_10s"] = 1e3 * max(late)
+    return out
 
 
 def _max_rate(ticks: Sequence[TickRecord], period_s: float) -> tuple[float, float]:
@@ -71,6 +178,7 @@ def robot_metrics(
     samples: WorldSamples,
     counters: Mapping[str, int],
     deadline_misses: int = 0,
+    chain: Mapping[str, np.ndarray] | None = None,
 ) -> dict:
     r = spec.robots[rid]
     period = spec.period_s
@@ -82,16 +190,19 @@ def robot_metrics(
         "leader": r.leader,
         "controller": r.controller,
         "delay_mode": r.delay_mode,  # as configured (the root's has no leader to use it on)
-        "settle_time_s": None,
-        "steady_rms_m": None,
-        "final_error_m": None,
-        "max_error_after_settle_m": None,
+        **error_figures(np.array([]), np.array([]), spec),
+        **error_figures(np.array([]), np.array([]), spec, CHAIN),
         "max_abs_dv_dt": dv_dt,
         "max_abs_dw_dt": dw_dt,
         "max_abs_v": float(np.max(np.abs(v))),
         "max_abs_w": float(np.max(np.abs(w))),
         "sync_time_s": None,
+        "sync_outages": None,
+        "sync_max_outage_s": None,
         "syn_points": int(counters.get("syn_points", 0)),
+        # Instants whose envelope claim the truth was outside of (the sim checks; None where
+        # no shell did).
+        "envelope_bound_violations": counters.get("envelope_bound_violations"),
         # Instants whose slot lacked its message: bridged (miss), not (stale), or past the
         # extrapolation budget (stopping).
         "buffer_misses": sum(int(counters.get(k, 0)) for k in ("miss", "stale", "stopping")),
@@ -108,26 +219,11 @@ def robot_metrics(
     }
     if r.leader is not None and rid in samples.formation_error_m:
         t = np.asarray(samples.t_s)
-        err = np.asarray(samples.formation_error_m[rid])
-        if err.size:
-            out["settle_time_s"] = settle_time_s(t, err, spec.settle_threshold_m)
-            out["steady_rms_m"] = steady_rms_m(t, err, spec.steady_window_s)
-            out["final_error_m"] = float(err[-1])
-            out["max_error_after_settle_m"] = max_error_after_settle_m(err, spec.settle_threshold_m)
+        out.update(error_figures(t, np.asarray(samples.formation_error_m[rid]), spec))
+        if chain is not None and rid in chain:
+            out.update(error_figures(t, chain[rid], spec, CHAIN))
         if r.delay_mode in SYNC_MODES:
-            aligned = [
-                k for k in ticks if k.phase_error_s is not None and abs(k.phase_error_s) < period
-            ]
-            if aligned:
-                out["sync_time_s"] = aligned[0].t_true_s
-                after = [
-                    abs(k.phase_error_s)
-                    for k in ticks
-                    if k.t_true_s >= aligned[0].t_true_s + 10.0 and k.phase_error_s is not None
-                ]
-                for q in (50, 90):
-                    pct = _percentile(after, q)
-                    out[f"phase_error_ms_p{q}_after_10s"] = None if pct is None else 1e3 * pct
+            out.update(sync_figures(ticks, period))
     return out
 
 
@@ -142,6 +238,7 @@ def run_metrics(
     deadline_misses: Mapping[str, int] | None = None,
 ) -> dict:
     """The metrics JSON of ``docs/metrics.md``."""
+    chain = chain_errors_m(spec, samples)
     robots = {
         rid: robot_metrics(
             spec,
@@ -150,6 +247,7 @@ def run_metrics(
             samples,
             counters.get(rid, {}),
             (deadline_misses or {}).get(rid, 0),
+            chain,
         )
         for rid in spec.robots
     }

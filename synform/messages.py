@@ -31,10 +31,14 @@ class StateMsg:
 
 @dataclass(frozen=True, slots=True)
 class Received:
-    """A message as a receiver saw it: with its own clock's reading at arrival."""
+    """A message as a receiver saw it: with its own oscillator's reading at arrival.
+
+    ``recv_mono_s`` counts from the receiver's sampling instant 0, so instant ``k`` is at
+    ``k·δ`` on the same base. The oscillator, not the wall clock: a wall-clock step must
+    not move receive times (docs/sync.md)."""
 
     msg: StateMsg
-    recv_local_s: float
+    recv_mono_s: float
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import numpy as np
 import pytest
+from delay_fixtures import TimedTick, jittered, timed_link
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from synform.agents.clock import ClockEvent, SkewedClock
 from synform.agents.delay import DelayParams, LeaderEstimate, Status, make_leader_source
 from synform.agents.delay.envelope import EnvelopeSync
 from synform.messages import Received, StateMsg
@@ -31,7 +33,7 @@ TRAJ = np.array([[k * D, 0.0, 0.0, 1.0, 0.0] for k in range(11)])
 @dataclass
 class Tick:
     step: int
-    t_s: float  # receiver clock (true time here, unless the receiver's clock steps)
+    t_s: float  # receiver clock (true time here)
     est: LeaderEstimate
     true_u: float
 
@@ -50,7 +52,6 @@ def drive(
     beta: float = 0.0,
     seq_of: Callable[[int], int] = lambda k: k,
     send_time: Callable[[int], float | None] | None = None,
-    local_step_at: tuple[int, float] | None = None,
     period_s: float = D,
 ) -> Iterator[Tick]:
     """Run the receiver for ``n_ticks``; ``delays(k)`` for sender tick k (None: lost)."""
@@ -77,11 +78,9 @@ def drive(
         inbox = []
         while i < len(arrivals) and arrivals[i][0] <= t:
             ta, m = arrivals[i]
-            stepped = local_step_at is not None and ta >= local_step_at[0] * D - 0.05
-            inbox.append(Received(m, ta + (local_step_at[1] if stepped else 0.0)))
+            inbox.append(Received(m, ta))  # on the receiver's oscillator, from instant 0
             i += 1
-        local = t + (local_step_at[1] if local_step_at and r >= local_step_at[0] else 0.0)
-        est = src.tick(r, local, inbox)
+        est = src.tick(r, t, inbox)
         # True sender step: the seq timeline that is current at t (piecewise for jumps).
         newest = max((s for s, ts in truth.items() if ts <= t), default=None)
         true_u = math.nan
@@ -125,23 +124,28 @@ def test_exact_at_the_instant_both_extreme_delays_have_been_seen() -> None:
     whole=st.booleans(),
 )
 @example(delays=[0.0] * 48 + [1.0] * 11 + [0.0], c0=0.03125, whole=False)  # a horizon clamp
-def test_safe_end_before_lock_and_sub_period_after(delays, c0, whole) -> None:
-    """Before lock the instant used has surely passed and its message has surely arrived;
-    after it, the instant is within half a period of the truth, or of where the newest
-    message's prediction ends when that is short of the truth (sent D̄ + a fraction of a
-    period ago: the horizon clamp, a lag under one period)."""
+def test_safe_end_before_lock_and_within_the_claim_after(delays, c0, whole) -> None:
+    """The truth lies in the claimed bounds at every instant. Before lock the instant used
+    has surely passed and its message has surely arrived; after it, the instant is within
+    half the claimed width of the truth, or of where the newest message's prediction ends
+    when that is short of the truth (sent D̄ + a fraction of a period ago: the horizon
+    clamp, a lag under one period)."""
     if whole:
         delays = [round(d * 10) / 10 for d in delays]
     for tk in drive(EnvelopeSync(PARAMS), delays, 60, c0_s=c0):
         if tk.est.seq is None:
             assert tk.est.status is Status.WAITING
             continue
-        if not tk.est.sync.locked:
+        sync = tk.est.sync
+        assert sync.step_lo - 1e-9 <= tk.true_u <= sync.step_hi + 1e-9, tk
+        assert sync.width_s == pytest.approx((sync.step_hi - sync.step_lo) * D)
+        if not sync.locked:
             assert tk.err_steps <= 1e-3  # never ahead of the truth
             assert tk.est.status is Status.FRESH  # the message meant for now had arrived
         else:
             reach = min(tk.true_u, tk.est.seq + PARAMS.max_ahead_steps)
-            assert abs(tk.est.seq + tk.est.ahead_steps - reach) < 0.5 + 1e-3, tk
+            half = 0.5 * (sync.step_hi - sync.step_lo)
+            assert abs(tk.est.seq + tk.est.ahead_steps - reach) <= half + 1e-9, tk
 
 
 def test_continuous_delays_reach_millisecond_phase() -> None:
@@ -155,9 +159,12 @@ def test_continuous_delays_reach_millisecond_phase() -> None:
 
 
 @pytest.mark.parametrize("beta_ppm", [150.0, -150.0])
-def test_drift_is_tracked_through_window_aging(beta_ppm) -> None:
-    """150 s at ±150 ppm (22 ms of slip): the bounds keep the true drift, the phase stays
-    sub-millisecond, old messages age out, and nothing ever conflicts."""
+def test_drift_stays_inside_the_claim_through_window_aging(beta_ppm) -> None:
+    """150 s at ±150 ppm (22 ms of slip): the bounds keep the true drift and the truth,
+    the phase stays within a few ms, old messages age out, and nothing ever conflicts.
+    The drift itself is not pinned: a rate that may change within ±200 ppm cannot be read
+    off a line, and the slack that keeps the claim sound costs phase (median 1.3 ms at
+    +150 ppm, 2.2 ms at −150 ppm; 0.44 ms without drift)."""
     rng = np.random.default_rng(5)
     delays = list(rng.uniform(0.0, 1.0, 1600))
     src = EnvelopeSync(PARAMS)
@@ -165,23 +172,68 @@ def test_drift_is_tracked_through_window_aging(beta_ppm) -> None:
     assert src.env.poly is not None
     drifts = [p for _, p in src.env.poly.verts]
     assert min(drifts) <= beta_ppm <= max(drifts)
-    assert max(drifts) - min(drifts) < 100.0
-    assert abs(ticks[-1].est.sync.drift_ppm - beta_ppm) < 50.0
     late = [abs(t.err_steps) * D for t in ticks if t.t_s >= 60.0]
-    assert np.median(late) < 1e-3
+    assert np.median(late) < 3e-3
+    assert all(t.est.sync.step_lo <= t.true_u <= t.est.sync.step_hi for t in ticks[30:])
     assert len(src.env.accepted) < 1300  # aged out: the window holds ~120 s of messages
     assert src.counters["suspect"] == src.counters["realign"] == 0
 
 
-def test_own_wall_clock_step_is_removed_without_losing_alignment() -> None:
-    rng = np.random.default_rng(6)
-    delays = list(rng.uniform(0.0, 1.0, 300))
-    src = EnvelopeSync(PARAMS)
-    ticks = list(drive(src, delays, 250, local_step_at=(120, 5.0)))
-    assert src.counters["own_clock_step"] == 1
+def claim_holds(tk: TimedTick, est: LeaderEstimate) -> bool:
+    return est.sync is not None and est.sync.step_lo <= tk.sender_step <= est.sync.step_hi
+
+
+LINK = DelayParams(dmin_steps=0, dmax_steps=5, period_s=D, max_ahead_steps=15)
+
+
+@pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9, 50.0])
+@pytest.mark.parametrize("who", ["receiver", "sender"])
+def test_a_wall_clock_step_of_any_size_changes_nothing(fraction, who) -> None:
+    """Steps of 0.1δ, 0.5δ, 0.9δ and 5 s, on either robot's wall clock, at 30 s: receive
+    times are on the receiver's oscillator and only the sender's seq is used, so every
+    estimate is the one without the step, and the truth stays inside the claim."""
+    step = ClockEvent(30.0, step_s=fraction * D)
+    clocks = {"sender": SkewedClock(1.234, 40.0), "receiver": SkewedClock(-3.21, -60.0)}
+    stepped = dict(clocks)
+    c = clocks[who]
+    stepped[who] = SkewedClock(c.offset_s, c.drift_ppm, (step,))
+    runs = []
+    for cl in (clocks, stepped):
+        src = EnvelopeSync(LINK)
+        ticks = timed_link(600, jittered(11, 0.0, 0.5), cl["sender"], cl["receiver"])
+        runs.append([(tk, src.tick(tk.step, tk.local_s, tk.inbox)) for tk in ticks])
+    for (_, a), (tk, b) in zip(*runs, strict=True):
+        assert a.seq == b.seq and a.ahead_steps == pytest.approx(b.ahead_steps, abs=1e-9)
+        if a.sync is not None:  # the same, to the rounding of the clocks' breakpoints
+            assert astuple(a.sync) == pytest.approx(astuple(b.sync), abs=1e-9)
+        assert b.sync is None or claim_holds(tk, b), tk
+    assert any(e.sync is not None and e.sync.locked for _, e in runs[1])
+
+
+def whole_periods(seed: int, dmin: int, dmax: int) -> Callable[[int], float]:
+    rng = np.random.default_rng(seed)
+    table = rng.integers(dmin, dmax + 1, size=100_000)
+    return lambda seq: float(table[seq]) * D
+
+
+@pytest.mark.parametrize("whole", [True, False])
+@pytest.mark.parametrize("seed", range(2))
+def test_a_drift_change_within_the_bound_keeps_the_truth_inside_the_claim(seed, whole) -> None:
+    """Sender at −100 ppm, receiver at +100 ppm (−200 ppm relative, the declared bound);
+    at 60 s both flip (+200 ppm relative). The line fitted to the old rate no longer
+    holds, and the claim must still contain the truth at every instant."""
+    sender = SkewedClock(0.5, -100.0, (ClockEvent(60.0, drift_ppm=100.0),))
+    receiver = SkewedClock(-2.0, 100.0, (ClockEvent(60.0, drift_ppm=-100.0),))
+    src = EnvelopeSync(LINK)
+    delay = whole_periods(seed, 0, 5) if whole else jittered(seed, 0.0, 0.5)
+    ticks = timed_link(1500, delay, sender, receiver)
+    ests = [(tk, src.tick(tk.step, tk.local_s, tk.inbox)) for tk in ticks]
+    claimed = [(tk, e) for tk, e in ests if e.sync is not None]
+    assert len(claimed) > 1400
+    outside = [round(tk.t_s, 1) for tk, e in claimed if not claim_holds(tk, e)]
+    assert outside == []
+    assert all(e.sync.locked for tk, e in claimed if tk.t_s > 10.0)
     assert src.counters["suspect"] == 0
-    aligned_from = next(t.t_s for t in ticks if t.est.seq is not None and abs(t.err_steps) < 1)
-    assert all(abs(t.err_steps) < 1 for t in ticks if t.t_s >= aligned_from)
 
 
 @pytest.mark.parametrize("kind", ["stall", "skip"])
@@ -249,7 +301,8 @@ def test_an_early_violation_can_fake_a_lock_but_not_for_long() -> None:
     assert src.counters["lower_dropped"] == 1
     for t in ticks:
         if t.t_s > max(wrong):  # unlocked again (every later delay is 0.3 s): the safe end
-            assert not t.est.sync.locked and -3.01 <= t.err_steps <= 1e-3
+            lag = 3.0 + src.bounds.slack_s / D  # the safe end: D̄ − 0.3 s, less the slack
+            assert not t.est.sync.locked and -lag - 1e-3 <= t.err_steps <= 1e-3
 
 
 def test_a_prediction_ending_short_of_now_is_used_at_its_end_not_dropped() -> None:

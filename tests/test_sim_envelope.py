@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from synform.scenario.loading import load_scenario
+from synform.sim import sync_study as ss
 from synform.sim.simulator import simulate
 
 PAPER_FORMATION_S = 30.3
@@ -34,3 +35,15 @@ def test_the_envelope_settles_before_alg3_on_the_paper_scenario(configs) -> None
     assert alg3["formation_settle_time_s"] is None or (
         env["formation_settle_time_s"] < alg3["formation_settle_time_s"]
     )
+
+
+@pytest.mark.parametrize(("declared_ppm", "expect_violations"), [(200.0, False), (0.0, True)])
+def test_the_sim_checks_every_claim_against_the_truth(declared_ppm, expect_violations) -> None:
+    """Clocks 200 ppm apart: declared, every instant's claim holds; declared away (0 ppm),
+    the claims go wrong and the sim's ground-truth check counts them."""
+    raw = ss.base_scenario(["duration_s=60", f"sync.max_drift_ppm={declared_ppm}"])
+    trial = ss.draw_trial(0, 1)  # leader at −100 ppm, follower at +100 ppm
+    scn = ss.trial_scenario(raw, ss.VARIANTS["drift"], trial, "envelope")
+    m = simulate(scn).metrics["robots"]["follower"]
+    assert (m["envelope_bound_violations"] > 0) is expect_violations
+    assert m["envelope_bound_violations"] == int(ss.run_trial(scn).outside.sum())

@@ -26,6 +26,10 @@ def test_a_trial_reproduces_the_sim_shell_tick_by_tick(variant, mode) -> None:
     phase = np.array([np.nan if k.phase_error_s is None else k.phase_error_s for k in ticks])
     assert np.allclose([k.t_true_s for k in ticks], trace.t_s, rtol=0.0, atol=1e-12)
     assert np.allclose(phase, trace.phase_s, rtol=0.0, atol=1e-12, equal_nan=True)
+    # The sim checks the envelope's claim against the truth as the study does: never outside.
+    violations = simulate(scn).metrics["robots"]["follower"]["envelope_bound_violations"]
+    assert violations == (0 if mode == "envelope" else None)
+    assert not trace.outside.any()
 
 
 def test_study_json_has_the_issue_shape_and_is_reproducible() -> None:
@@ -43,6 +47,7 @@ def test_study_json_has_the_issue_shape_and_is_reproducible() -> None:
                 assert key in m
             assert len(m["sync_times_s"]) == 3
             assert ("median_lock_s" in m) is (mode == "envelope")
+            assert ("envelope_bound_violations" in m) is (mode == "envelope")
     env = res["variants"]["steps"]["modes"]["envelope"]
     assert env["never_fraction"] == 0.0 and env["median_sync_s"] < 4.0
 

@@ -1,25 +1,162 @@
-"""The settle metrics on hand-made error series."""
+"""The settle, steady-state, chain and sync metrics on hand-made series: every branch."""
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from synform.sim_world.metrics import max_error_after_settle_m, settle_time_s
+import numpy as np
+import pytest
+
+from synform.sim_world.metrics import (
+    SUSTAIN_S,
+    chain_errors_m,
+    longest_run_s,
+    max_error_after_settle_m,
+    run_metrics,
+    settle_time_s,
+    steady_rms_m,
+    sustained_start,
+    sync_figures,
+)
+from synform.sim_world.records import TickRecord, WorldSamples
+from synform.sim_world.run_spec import RobotSpec, RunSpec
 
 T = np.arange(0.0, 10.0, 0.1)
+EMPTY = np.array([])
 
 
 def test_the_largest_error_after_first_settling_counts_a_later_excursion() -> None:
     err = np.where(T < 3.0, 2.0, 0.01)
     err[60:65] = 0.25  # a burst at 6 s pushes the follower out of its band and back
     assert max_error_after_settle_m(err, 0.1) == 0.25
-    assert settle_time_s(T, err, 0.1) == T[65]
+    assert settle_time_s(T, err, 0.1) == T[65]  # it left and returned: settled on return
 
 
 def test_it_is_none_for_a_follower_that_never_settled() -> None:
-    assert max_error_after_settle_m(np.full(T.size, 0.5), 0.1) is None
+    err = np.full(T.size, 0.5)
+    assert max_error_after_settle_m(err, 0.1) is None
+    assert settle_time_s(T, err, 0.1) is None
+
+
+def test_a_follower_above_at_the_last_sample_has_not_settled() -> None:
+    err = np.full(T.size, 0.01)
+    err[-1] = 0.1  # the threshold itself is not below it
+    assert settle_time_s(T, err, 0.1) is None
+    assert max_error_after_settle_m(err, 0.1) == 0.1
 
 
 def test_a_follower_settled_from_the_start_reports_its_largest_error() -> None:
     err = 0.05 + 0.01 * np.sin(T)
+    assert settle_time_s(T, err, 0.1) == T[0]
     assert max_error_after_settle_m(err, 0.1) == float(err.max())
+
+
+def test_an_empty_series_has_no_figures() -> None:
+    assert settle_time_s(EMPTY, EMPTY, 0.1) is None
+    assert steady_rms_m(EMPTY, EMPTY, 5.0) is None
+    assert max_error_after_settle_m(EMPTY, 0.1) is None
+
+
+def test_steady_rms_is_over_the_last_window_only() -> None:
+    err = np.where(T < 5.0, 3.0, 0.2)
+    err[T >= 8.0] = 0.4
+    # The last 2 s (t ≥ 7.9): one sample of 0.2, twenty of 0.4.
+    expected = math.sqrt((0.2**2 + 20 * 0.4**2) / 21)
+    assert steady_rms_m(T, err, 2.0) == pytest.approx(expected)
+    assert steady_rms_m(T, err, 100.0) == pytest.approx(math.sqrt(np.mean(err**2)))
+    assert steady_rms_m(T[:1], err[:1], 2.0) == 3.0  # a single sample
+
+
+def test_a_sustained_alignment_starts_after_the_last_short_one() -> None:
+    good = np.ones(T.size, dtype=bool)
+    good[:10] = False
+    good[20:22] = False  # aligned 1.0-1.9 s only: not sustained
+    assert sustained_start(T, good, 5.0) == 22
+    assert sustained_start(T, np.zeros(T.size, dtype=bool), 5.0) is None
+    tail = np.zeros(T.size, dtype=bool)
+    tail[-3:] = True  # aligned to the end, shorter than 5 s: as sustained as the run allows
+    assert sustained_start(T, tail, 5.0) == T.size - 3
+    tail[-1] = False
+    assert sustained_start(T, tail, 5.0) is None
+    assert sustained_start(EMPTY, np.array([], dtype=bool), 5.0) is None
+
+
+def test_longest_run_counts_runs_and_an_open_end() -> None:
+    bad = np.zeros(T.size, dtype=bool)
+    bad[10:13] = True
+    bad[50:60] = True
+    assert longest_run_s(T, bad, 0.1) == (pytest.approx(1.0), 2, False)
+    bad[-2:] = True  # 0.2 s open at the end: shorter than 1.0 s
+    assert longest_run_s(T, bad, 0.1) == (pytest.approx(1.0), 3, False)
+    bad[-15:] = True
+    assert longest_run_s(T, bad, 0.1) == (pytest.approx(1.5), 3, True)
+    assert longest_run_s(T, np.zeros(T.size, dtype=bool), 0.1) == (0.0, 0, False)
+
+
+def tick(t: float, phase: float | None) -> TickRecord:
+    return TickRecord("f", round(t / 0.1), t, t, 0, 0, 0, 1, 0, 0, 0, 0, "control", "fresh",
+                      0, 0.0, 0, False, phase, None)  # fmt: skip
+
+
+def test_sync_time_is_the_start_of_the_sustained_alignment_with_outages_after() -> None:
+    t = np.arange(0.0, 40.0, 0.1)
+    phase: list[float | None] = [0.5] * t.size
+    for i in range(10, 15):
+        phase[i] = 0.01  # aligned for 0.5 s at 1 s: not sustained
+    for i in range(30, t.size):
+        phase[i] = -0.02
+    for i in range(200, 203):
+        phase[i] = None  # no estimate: misaligned
+    for i in range(300, 310):
+        phase[i] = 0.15
+    phase[350] = 0.07
+    m = sync_figures([tick(float(x), p) for x, p in zip(t, phase, strict=True)], 0.1)
+    assert m["sync_time_s"] == pytest.approx(3.0)
+    assert m["sync_outages"] == 2 and m["sync_max_outage_s"] == pytest.approx(1.0)
+    assert m["phase_error_ms_max_after_10s"] == pytest.approx(150.0)
+    assert m["phase_error_ms_p50_after_10s"] == pytest.approx(20.0)
+    never = sync_figures([tick(float(x), 0.5) for x in t], 0.1)
+    assert never == {"sync_time_s": None, "sync_outages": None, "sync_max_outage_s": None}
+    short = sync_figures([tick(float(x), 0.0) for x in t[:50]], 0.1)  # a 5 s run
+    assert short["sync_time_s"] == 0.0 and "phase_error_ms_max_after_10s" not in short
+    assert SUSTAIN_S == 5.0
+
+
+def chain_spec(**kw) -> RunSpec:
+    half = math.pi / 2
+    return RunSpec(
+        "chain",
+        0.1,
+        1.0,
+        {
+            "root": RobotSpec((0.0, 0.0, 0.0)),
+            "a": RobotSpec((-1.0, 0.0, 0.0), "root", rho_m=1.0, phi_rad=0.0, delay_mode="envelope"),
+            "b": RobotSpec((-1.0, -1.0, 0.0), "a", rho_m=1.0, phi_rad=half, delay_mode="envelope"),
+        },
+        **kw,
+    )
+
+
+def test_chain_error_composes_slots_from_the_root_not_from_the_robots() -> None:
+    """a sits 0.3 m behind its slot; b sits exactly in its slot behind a. The per-link error
+    of b is 0, its chain error the 0.3 m that a's error passes down."""
+    spec = chain_spec()
+    poses = {
+        "root": [(0.0, 0.0, 0.0)] * 3,
+        "a": [(-1.3, 0.0, 0.0)] * 3,
+        "b": [(-1.3, -1.0, 0.0)] * 3,
+    }
+    samples = WorldSamples(
+        t_s=[0.0, 0.5, 1.0], poses=poses, formation_error_m={"a": [0.3] * 3, "b": [0.0] * 3}
+    )
+    chain = chain_errors_m(spec, samples)
+    assert set(chain) == {"a", "b"}
+    assert np.allclose(chain["a"], 0.3) and np.allclose(chain["b"], 0.3)
+    m = run_metrics(spec, "sim", 0, 1.0, {}, samples, {})["robots"]
+    assert m["b"]["final_error_m"] == 0.0 and m["b"]["chain_error_final_m"] == pytest.approx(0.3)
+    assert m["b"]["settle_time_s"] == 0.0 and m["b"]["chain_error_settle_time_s"] is None
+    assert m["a"]["chain_error_steady_rms_m"] == pytest.approx(m["a"]["steady_rms_m"])
+    assert m["b"]["chain_error_max_after_settle_m"] is None
+    assert m["root"]["chain_error_final_m"] is None  # the root has no slot
+    assert m["b"]["envelope_bound_violations"] is None  # no shell checked it here
+    assert m["b"]["sync_time_s"] is None and m["b"]["sync_outages"] is None

@@ -20,8 +20,15 @@ polygon -- an envelope fit, the linear-programming view of clock-skew estimation
 * a message earlier than every feasible line allows means an accepted "left after t − D̄"
   half was wrong: D is treated as a physical floor, D̄ as a bound that can be exceeded.
   The offending halves are dropped (this also absorbs the sender's steps jumping earlier);
-* the receiver's own wall-clock steps are removed where they happen: ticks are paced by
-  its oscillator, so a tick-to-tick reading that differs from ``Δstep·δ`` is a step.
+* the receiver's time base is its oscillator, never its wall clock: receive times are
+  stamped on it (``Received.recv_mono_s``) and instant ``step`` is at ``step·δ``, so a
+  wall-clock step of any size changes nothing.
+
+Sound under the declared bounds (delays in ``[D, D̄]``, relative rate within
+``±max_drift_ppm``, a drift that may change at any time within them): every strip is
+widened by how far such a timeline can bend away from a straight line over the window
+(``Bounds.slack_s``), so the true line's chord is always feasible and the true step lies in
+the claimed bounds. Outside the bounds the suspects and dropped halves above take over.
 """
 
 from __future__ import annotations
@@ -95,7 +102,20 @@ class Bounds:
     dmin_s: float
     dmax_s: float
     max_drift_ppm: float
-    eps_s: float  # slack on every strip: float rounding and delays read on a drifting clock
+    eps_s: float  # float rounding and delays read on a drifting clock
+    slack_s: float  # eps_s + how far a timeline whose drift changes can leave a line
+
+    @classmethod
+    def of(cls, params: DelayParams) -> Bounds:
+        """The bounds of ``params``. A timeline whose rate stays within ``±q`` leaves its chord
+        over a span ``W`` by at most ``q·W/2``; the span from the oldest message that can
+        constrain the polygon to now is at most the window, one aging period and D̄."""
+        d, q = params.period_s, params.max_drift_ppm * 1e-6
+        dmax_s = params.dmax_steps * d
+        eps_s = 1e-6 + q * dmax_s
+        span_s = WINDOW_S + AGE_EVERY_S + dmax_s + d
+        return cls(d, params.dmin_steps * d, dmax_s, params.max_drift_ppm, eps_s,
+                   eps_s + 0.5 * q * span_s)  # fmt: skip
 
 
 class Polygon:
@@ -107,7 +127,7 @@ class Polygon:
     def __init__(self, anchor: Obs, b: Bounds) -> None:
         self.b = b
         self.s0, self.t0 = anchor.seq, anchor.t_s
-        lo, hi = -b.dmax_s - b.eps_s, -b.dmin_s + b.eps_s
+        lo, hi = -b.dmax_s - b.slack_s, -b.dmin_s + b.slack_s
         q = b.max_drift_ppm
         self.verts: list[Vertex] = [(lo, -q), (hi, -q), (hi, q), (lo, q)]
 
@@ -126,7 +146,7 @@ class Polygon:
         c, z = self.coef(o)
         vals = [a + c * p for a, p in self.verts]
         b = self.b
-        return min(vals), max(vals), z - b.dmax_s - b.eps_s, z - b.dmin_s + b.eps_s
+        return min(vals), max(vals), z - b.dmax_s - b.slack_s, z - b.dmin_s + b.slack_s
 
     def admit(self, o: Obs, upper: bool = True, lower: bool = True) -> bool:
         """Intersect with ``o``'s strip (or one half of it); False (unchanged) if empty."""
@@ -134,9 +154,9 @@ class Polygon:
         b = self.b
         v = self.verts
         if upper:
-            v = _clip(v, 1.0, c, z - b.dmin_s + b.eps_s)
+            v = _clip(v, 1.0, c, z - b.dmin_s + b.slack_s)
         if lower and v:
-            v = _clip(v, -1.0, c, -(z - b.dmax_s - b.eps_s))
+            v = _clip(v, -1.0, c, -(z - b.dmax_s - b.slack_s))
         if not v:
             return False
         self.verts = v
@@ -210,7 +230,12 @@ class OffsetEnvelope:
         if len(self.accepted) - len(old) > MAX_OBS:
             by_age = sorted(self.accepted, key=lambda q: self.accepted[q].t_s)
             old = by_age[: len(self.accepted) - MAX_OBS]
-        if old and len(old) < len(self.accepted):
+        if old and len(old) == len(self.accepted):
+            # Nothing recent is left: the polygon would rest on messages older than its
+            # slack allows (a drift that changed since). Start over; no claim meanwhile.
+            self.counters["window_expired"] += 1
+            self.poly, self.accepted = None, {}
+        elif old:
             for q in old:
                 del self.accepted[q]
             self._rebuild()
@@ -289,32 +314,26 @@ class EnvelopeSync(LeaderSource):
     """The ``envelope`` delay mode: :class:`OffsetEnvelope` plus the seq-tagged ring.
 
     ``step`` must count the receiver's sampling instants on its oscillator schedule
-    (``step·δ`` is oscillator time since tick 0), as the agent loops do.
-    Extra counters: ``suspect``, ``lower_dropped``, ``realign``, ``own_clock_step``,
-    ``unplaced`` (a receive time off its tick window), ``locks`` (became locked),
-    ``horizon_clamp`` (evaluated at the end of a prediction that stops short of now).
+    (``step·δ`` is oscillator time since instant 0) and ``Received.recv_mono_s`` be on the
+    same base, as the shells stamp it; the wall-clock reading is not used.
+    Extra counters: ``suspect``, ``lower_dropped``, ``realign``, ``unplaced`` (a receive
+    time off its tick window), ``locks`` (became locked), ``window_expired`` (every message
+    older than the window: start over), ``horizon_clamp`` (evaluated at the end of a
+    prediction that stops short of now).
     """
 
     mode = "envelope"
 
     def __init__(self, params: DelayParams) -> None:
         super().__init__(params)
-        d, max_drift_ppm = params.period_s, params.max_drift_ppm
-        self.bounds = Bounds(
-            period_s=d,
-            dmin_s=params.dmin_steps * d,
-            dmax_s=params.dmax_steps * d,
-            max_drift_ppm=max_drift_ppm,
-            eps_s=1e-6 + max_drift_ppm * 1e-6 * params.dmax_steps * d,
-        )
+        self.bounds = Bounds.of(params)
         self.ring = MsgRing(params.max_ahead_steps + 2 * params.dmax_steps + 2)
         self.reset()
 
     def reset(self) -> None:
         self.env = OffsetEnvelope(self.bounds, self.counters)
         self.ring.clear()
-        self._own_steps_s = 0.0  # sum of this receiver's detected wall-clock steps
-        self._prev: tuple[int, float, float] | None = None  # step, local, base of last tick
+        self._prev_s: float | None = None  # the previous instant, on the oscillator base
         self._locked = False
 
     def _store(self, m: StateMsg) -> bool:
@@ -331,25 +350,14 @@ class EnvelopeSync(LeaderSource):
 
     def _tick(self, step: int, local_time_s: float, inbox: Sequence[Received]) -> LeaderEstimate:
         p, d = self.params, self.params.period_s
-        jump_s, lo_s = 0.0, -math.inf
-        if self._prev is not None:
-            prev_step, prev_local, lo_s = self._prev
-            jump_s = (local_time_s - prev_local) - (step - prev_step) * d
-            if abs(jump_s) > d:  # our own wall clock stepped since the last tick
-                self._own_steps_s += jump_s
-                self.counters["own_clock_step"] += 1
-            else:
-                jump_s = 0.0
-            lo_s -= d
-        now_s = local_time_s - self._own_steps_s
-        self._prev = (step, local_time_s, now_s)
+        now_s = step * d
+        lo_s = -math.inf if self._prev_s is None else self._prev_s - d
+        self._prev_s = now_s
         for rec in inbox:
             m = rec.msg
             if not self._store(m):
                 continue
-            t_s = rec.recv_local_s - self._own_steps_s
-            if jump_s and not lo_s <= t_s <= now_s + d:  # received before the step?
-                t_s += jump_s
+            t_s = rec.recv_mono_s
             if not (math.isfinite(t_s) and lo_s <= t_s <= now_s + d) or m.period_s != d:
                 self.counters["unplaced"] += 1
                 continue
@@ -364,9 +372,9 @@ class EnvelopeSync(LeaderSource):
         if locked and not self._locked:
             self.counters["locks"] += 1
         self._locked = locked
-        sync = SyncState(locked, width_s, self.env.drift_ppm())
+        sync = SyncState(locked, width_s, self.env.drift_ppm(), u_min, u_max)
         u = 0.5 * (u_min + u_max) if locked else u_min  # the safe end until locked
-        now_seq = math.floor(u + self.bounds.eps_s / d)  # the strips' slack, not a step
+        now_seq = math.floor(u + self.bounds.eps_s / d)  # float rounding, not a step
         msg = self.ring.newest_not_after(now_seq)
         if msg is None:  # everything held is newer than this instant
             return LeaderEstimate(None, Status.WAITING, sync=sync)

@@ -44,6 +44,8 @@ class SyncState:
     locked: bool  # the bounds pin the sender's step to less than one period
     width_s: float  # width of those bounds, in seconds
     drift_ppm: float  # estimated rate of the receiver's clock against the sender's, minus 1
+    step_lo: float  # the claim: the sender's (fractional) step now lies in [step_lo, step_hi]
+    step_hi: float
 
 
 @dataclass(frozen=True, slots=True)

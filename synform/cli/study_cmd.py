@@ -57,6 +57,7 @@ def study_table(res: Mapping) -> Table:
         "outage s p90/max",
         "unrecov.",
         "wrong lock s",
+        "bound viol.",
         "theory: syn points (s)",
     ):
         t.add_column(col, justify="left" if col in ("variant", "mode") else "right")
@@ -73,6 +74,7 @@ def study_table(res: Mapping) -> Table:
                 f"{_f(m['max_outage_s_p90'], '{:.1f}')}/{_f(m['max_outage_s_max'], '{:.1f}')}",
                 _f(m["unrecovered_fraction"], "{:.0%}"),
                 _f(m.get("wrong_lock_s_max"), "{:.1f}"),
+                _f(m.get("envelope_bound_violations"), "{:d}"),
                 _theory(res, vname, mode),
             )
         t.add_section()
@@ -80,7 +82,8 @@ def study_table(res: Mapping) -> Table:
         "sync: first tick with |phase error| < δ (ground truth); never: trials not aligned "
         "in the run; lock: envelope claims its bounds are narrower than δ; outage: longest "
         "misaligned stretch after the first alignment; wrong lock: longest claimed lock "
-        "with |phase| ≥ δ"
+        "with |phase| ≥ δ or the truth outside the claimed bounds; bound viol.: instants "
+        "with the truth outside the claimed bounds, locked or not (0 expected)"
     )
     return t
 

@@ -163,13 +163,14 @@ class AgentProcess:
         if t0 is None:
             self.drops.drop("rx_before_start")
             return
-        recv_local_s = self.loop.clock.local(time.monotonic() - t0)
+        # On the oscillator, from this process's instant 0 (``Received``): not the wall clock.
+        recv_mono_s = self.loop.clock.mono(time.monotonic() - t0) - self._mono0
         msg = self.drops.decoded(
             key, payload, wire.decode_state, lambda m: m.sender, "decode_errors", "rx_wrong_sender"
         )
         if msg is None:
             return
-        if not self.loop.offer(Received(msg, recv_local_s)):
+        if not self.loop.offer(Received(msg, recv_mono_s)):
             self.drops.drop("inbox_full")
 
     def _on_clock_fault(self, key: str, payload: bytes) -> None:
@@ -249,9 +250,10 @@ class AgentProcess:
         instant without a pose sends no command, so the next one queries again)."""
         with self._start_lock:
             if self._t0 is None:
-                self._t0, self._mono0 = run_start(
+                t0, self._mono0 = run_start(
                     self.loop.clock, self.period_s, arrival_mono_s, pose.t_s
                 )
+                self._t0 = t0  # last: the rx thread stamps with _mono0 once _t0 is set
                 if pose.t_s < self.period_s and pose.velocity == (0.0, 0.0):
                     self._ahead = (0, pose)
                 self._started.set()

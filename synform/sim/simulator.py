@@ -113,6 +113,9 @@ class _Robot:
         self.drops[reason] = self.drops.get(reason, 0) + 1
 
 
+CLAIM_TOL_STEPS = 1e-8  # float rounding of the claim and the truth (a µs is 1e-5 steps)
+
+
 def _routes(scn: Scenario) -> dict[str, tuple[str, str]]:
     """Flood key -> (who decodes it, robot or drop reason): ``tx`` (relayed to the
     sender's followers), ``rx`` / ``pose`` / ``clock`` (that agent), ``world``, or
@@ -165,6 +168,10 @@ class _Sim:
         self.no_pose: dict[str, int] = dict.fromkeys(order, 0)  # pose faults in force
         self.world_drops: dict[str, int] = {}
         self.garbage_accepted = 0
+        # Instants whose envelope claimed bounds the leader's true step was outside of.
+        self.bound_violations = {
+            rid: 0 for rid, r in scn.robots.items() if r.leader and r.delay_mode == "envelope"
+        }
         self.flood_keys = decoders(scn.fleet, order, scn.links)  # as ``up --chaos`` floods
         self.flood_routes = _routes(scn)
         self.valid = {rid: templates(rid) for rid in order}
@@ -216,6 +223,8 @@ class _Sim:
         held = world.command(rid)
         it = rb.loop.instant(step, rb.clock.local(t), pose, sensed, held)
         est = it.estimate
+        if est is not None and est.sync is not None:
+            self._check_claim(t, rb, est)
         applied = it.command is not None and self._connected()
         if self.trace is not None:
             self._trace(t, rb, it.command if applied else None, est, held, inbox, pending)
@@ -238,6 +247,16 @@ class _Sim:
         if rb.loop.clock_faults_pending:  # as the agent process: at the end of the instant
             rb.loop.apply_clock_faults(t)
         self.queue.push(rb.tick_true_s(step + 1), TICK, (rb, step + 1))
+
+    def _check_claim(self, t: float, rb: _Robot, est: LeaderEstimate) -> None:
+        """Ground truth against the envelope's claim: the leader's true step at ``t`` lies
+        within the bounds it gave (docs/sync.md, "Sound or says it is not")."""
+        leader = self.incarnations.get((rb.agent.spec.leader_id, rb.agent.leader_epoch))  # type: ignore[arg-type]
+        if leader is None or est.sync is None:
+            return
+        u = (leader.clock.mono(t) - leader.mono0) / self.period
+        if not est.sync.step_lo - CLAIM_TOL_STEPS <= u <= est.sync.step_hi + CLAIM_TOL_STEPS:
+            self.bound_violations[rb.rid] += 1
 
     def _trace(
         self,
@@ -288,7 +307,7 @@ class _Sim:
         except WireError:
             rb.drop("decode_errors")
             return
-        if not rb.loop.offer(Received(msg, rb.clock.local(t))):
+        if not rb.loop.offer(Received(msg, rb.clock.mono(t) - rb.mono0)):
             rb.drop("inbox_full")
         elif msg.sender == rb.agent.spec.leader_id:
             rb.newest_leader_epoch = max(rb.newest_leader_epoch or msg.epoch, msg.epoch)
@@ -454,6 +473,8 @@ class _Sim:
             c.update(rb.drops)
             c.setdefault("decode_errors", 0)
             c["solver_failures"] = rb.agent.solver_failures
+            if rid in self.bound_violations:
+                c["envelope_bound_violations"] = self.bound_violations[rid]
             counters[rid] = c
         events = sorted(self.events + list(self.spec.fault_windows), key=lambda e: e["t_s"])
         link_stats = {link.name: link.stats.as_dict() for link in self.links.values()}

@@ -39,6 +39,7 @@ from synform.scenario.loading import scenario_from_dict
 from synform.scenario.overrides import apply_overrides
 from synform.scenario.schema import Scenario
 from synform.sim.events import DELIVER, TICK, EventQueue
+from synform.sim_world.metrics import SUSTAIN_S, longest_run_s, sustained_start
 
 MODES = ("syn_point", "envelope", "buffer")
 PHASE_FROM_S = 10.0  # "phase error after 10 s": ticks at true time >= this
@@ -46,6 +47,7 @@ DRIFT_PPM = 100.0
 STEP_S = 5.0
 JUMP_AT_S = 12.0
 VIOLATION_FRACTION = 0.01
+TOL = 1e-8  # steps: float rounding of a claim and of the truth
 
 
 def base_scenario(overrides: Sequence[str] = ()) -> dict:
@@ -167,11 +169,13 @@ def trial_scenario(raw: dict, variant: Variant, trial: Trial, mode: str) -> Scen
 
 @dataclass
 class Trace:
-    """Per follower tick: true time, phase error (nan: no estimate), claimed lock."""
+    """Per follower tick: true time, phase error (nan: no estimate), claimed lock, and
+    whether the truth was outside the claimed bounds (False where nothing was claimed)."""
 
     t_s: np.ndarray
     phase_s: np.ndarray
     locked: np.ndarray
+    outside: np.ndarray
     counters: dict[str, int] = field(default_factory=dict)
 
 
@@ -206,9 +210,10 @@ def run_trial(
     ts: list[float] = []
     phases: list[float] = []
     locks: list[bool] = []
+    outside: list[bool] = []
     for t, kind, item in queue:
         if kind == DELIVER:
-            inbox.append(Received(item, clock_f.local(t)))  # type: ignore[arg-type]
+            inbox.append(Received(item, clock_f.mono(t) - mono0_f))  # type: ignore[arg-type]
             continue
         rid, step = item  # type: ignore[misc]
         if rid == leader_id:
@@ -234,8 +239,14 @@ def run_trial(
         ts.append(t)
         phases.append(phase)
         locks.append(bool(est.sync is not None and est.sync.locked))
+        # The leader's true seq now: its oscillator's step plus the seq timeline's jumps.
+        u = (clock_l.mono(t) - mono0_l) / period + seq_shift
+        claim = est.sync
+        outside.append(claim is not None and not claim.step_lo - TOL <= u <= claim.step_hi + TOL)
         push(tick_true(mono0_f, clock_f, step + 1), TICK, (rid, step + 1))
-    return Trace(np.array(ts), np.array(phases), np.array(locks), dict(source.counters))
+    return Trace(
+        np.array(ts), np.array(phases), np.array(locks), np.array(outside), dict(source.counters)
+    )
 
 
 # -- metrics ------------------------------------------------------------------------------
@@ -246,36 +257,25 @@ def _first(t_s: np.ndarray, mask: np.ndarray) -> float | None:
     return float(t_s[idx[0]]) if idx.size else None
 
 
-def _longest_run_s(t_s: np.ndarray, bad: np.ndarray, period_s: float) -> tuple[float, bool]:
-    """Longest run of ``bad`` ticks (first bad tick to the next good one), open at the end?"""
-    best, open_end, start = 0.0, False, None
-    for i, b in enumerate(bad):
-        if b and start is None:
-            start = t_s[i]
-        elif not b and start is not None:
-            best, start = max(best, float(t_s[i] - start)), None
-    if start is not None:
-        run = float(t_s[-1] - start) + period_s
-        if run >= best:
-            best, open_end = run, True
-    return best, open_end
-
-
 def trace_metrics(tr: Trace, period_s: float) -> dict:
-    """Ground truth for one trial: aligned ⇔ |phase error| < δ (``sim_world.metrics``)."""
+    """Ground truth for one trial: aligned ⇔ |phase error| < δ, synced at the start of a
+    sustained alignment, as ``sim_world.metrics`` defines them."""
     aligned = np.abs(np.nan_to_num(tr.phase_s, nan=np.inf)) < period_s
-    sync_s = _first(tr.t_s, aligned)
+    start = sustained_start(tr.t_s, aligned, SUSTAIN_S)
+    sync_s = None if start is None else float(tr.t_s[start])
     out: dict = {
         "sync_s": sync_s,
         "lock_s": _first(tr.t_s, tr.locked),
         "phase_ms": 1e3 * np.abs(tr.phase_s[(tr.t_s >= PHASE_FROM_S) & ~np.isnan(tr.phase_s)]),
         "max_outage_s": None,
         "unrecovered": False,
-        "wrong_lock_s": _longest_run_s(tr.t_s, tr.locked & ~aligned, period_s)[0],
+        # Wrong: locked while misaligned, or while the truth is outside the claimed bounds.
+        "wrong_lock_s": longest_run_s(tr.t_s, tr.locked & (~aligned | tr.outside), period_s)[0],
+        "bound_violations": int(np.count_nonzero(tr.outside)),
     }
     if sync_s is not None:
         after = tr.t_s >= sync_s
-        out["max_outage_s"], out["unrecovered"] = _longest_run_s(
+        out["max_outage_s"], _, out["unrecovered"] = longest_run_s(
             tr.t_s[after], ~aligned[after], period_s
         )
     return out
@@ -323,6 +323,8 @@ def summarize(per_trial: Sequence[dict], locks_reported: bool) -> dict:
         out["p90_lock_s"] = _rank(locks, 90)
         out["never_locked_fraction"] = sum(v is None for v in locks) / n if n else None
         out["wrong_lock_s_max"] = max(m["wrong_lock_s"] for m in per_trial) if n else None
+        out["envelope_bound_violations"] = sum(m["bound_violations"] for m in per_trial)
+        out["bound_violation_trials"] = sum(m["bound_violations"] > 0 for m in per_trial)
     return out
 
 
