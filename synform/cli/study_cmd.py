@@ -79,11 +79,12 @@ def study_table(res: Mapping) -> Table:
             )
         t.add_section()
     t.caption = (
-        "sync: first tick with |phase error| < δ (ground truth); never: trials not aligned "
-        "in the run; lock: envelope claims its bounds are narrower than δ; outage: longest "
-        "misaligned stretch after the first alignment; wrong lock: longest claimed lock "
-        "with |phase| ≥ δ or the truth outside the claimed bounds; bound viol.: instants "
-        "with the truth outside the claimed bounds, locked or not (0 expected)"
+        "sync: start of a sustained alignment, |phase error| < δ (ground truth) for 5 s; "
+        "never: trials not so aligned in the run; lock: envelope claims its bounds are "
+        "narrower than δ; outage: longest misaligned stretch after sync; wrong lock: "
+        "longest claimed lock with |phase| ≥ δ or the truth outside the claimed bounds; "
+        "bound viol.: instants with the truth outside the claimed bounds, locked or not "
+        "(0 expected)"
     )
     return t
 
