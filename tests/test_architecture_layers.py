@@ -6,26 +6,12 @@ out as an installed package."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _installed_layout(dest: Path) -> Path:
-    ignore = shutil.ignore_patterns("__pycache__")
-    shutil.copytree(REPO / "synform", dest / "synform", ignore=ignore)
-    package_dir = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"][
-        "package-dir"
-    ]
-    for name, folder in package_dir.items():
-        target = dest.joinpath(*name.split("."))
-        assert not target.exists(), f"{name} is both a folder of synform/ and a package-dir"
-        shutil.copytree(REPO / folder, target, ignore=ignore)
-    return dest
+from installed_layout import REPO
+from installed_layout import installed_layout as _installed_layout
 
 
 def _lint(root: Path) -> subprocess.CompletedProcess:
