@@ -160,3 +160,44 @@ def test_chain_error_composes_slots_from_the_root_not_from_the_robots() -> None:
     assert m["root"]["chain_error_final_m"] is None  # the root has no slot
     assert m["b"]["envelope_bound_violations"] is None  # no shell checked it here
     assert m["b"]["sync_time_s"] is None and m["b"]["sync_outages"] is None
+
+
+def test_the_settle_band_is_strict_and_starts_at_the_first_sample_below() -> None:
+    err = np.array([0.5, 0.1, 0.05, 0.01, 0.01])  # 0.1 is not below a 0.1 m threshold
+    assert max_error_after_settle_m(err, 0.1) == 0.05  # from the first below on
+    assert settle_time_s(T[:5], err, 0.1) == T[2]
+
+
+def test_a_sustained_alignment_is_one_of_at_least_the_span_not_shorter() -> None:
+    t = np.round(np.arange(0.0, 20.0, 0.5), 6)
+    good = np.ones(t.size, dtype=bool)
+    good[9] = False  # 0-4 s: a 4 s run, too short
+    good[20] = False  # 5-9.5 s: 4.5 s, too short
+    good[32] = False  # 10.5-15.5 s: exactly 5 s, sustained
+    assert sustained_start(t, good, 5.0) == 21
+
+
+def test_an_outage_open_at_the_end_runs_one_period_past_the_last_instant() -> None:
+    t = np.arange(0.0, 30.0, 0.1)
+    phase = [0.0] * t.size
+    phase[-20:] = [0.5] * 20  # misaligned for the last 2 s
+    m = sync_figures([tick(float(x), p) for x, p in zip(t, phase, strict=True)], 0.1)
+    assert m["sync_outages"] == 1 and m["sync_max_outage_s"] == pytest.approx(2.0)
+    bad = np.zeros(t.size, dtype=bool)
+    bad[10:20] = bad[-10:] = True  # a closed run and an open one of the same length
+    assert longest_run_s(t, bad, 0.1)[2] is True
+
+
+def test_chain_error_turns_each_slot_with_the_roots_heading() -> None:
+    """The root heads 90° (+y): a's slot is 1 m behind it, at −y, and b's slot is turned
+    by the root's heading too, whatever a's own heading is (0 here)."""
+    spec = chain_spec()
+    th = math.pi / 2
+    root = (0.0, 0.0, th)
+    a_slot = (0.0, -1.0)
+    b_slot = (a_slot[0] - math.cos(math.pi / 2 + th), a_slot[1] - math.sin(math.pi / 2 + th))
+    poses = {"root": [root], "a": [(*a_slot, 0.0)], "b": [(b_slot[0] + 0.2, b_slot[1], 0.0)]}
+    samples = WorldSamples(t_s=[0.0], poses=poses, formation_error_m={"a": [0.0], "b": [0.0]})
+    chain = chain_errors_m(spec, samples)
+    assert chain["a"][0] == pytest.approx(0.0, abs=1e-12)
+    assert chain["b"][0] == pytest.approx(0.2)
