@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -201,3 +202,29 @@ def test_chain_error_turns_each_slot_with_the_roots_heading() -> None:
     chain = chain_errors_m(spec, samples)
     assert chain["a"][0] == pytest.approx(0.0, abs=1e-12)
     assert chain["b"][0] == pytest.approx(0.2)
+
+
+def test_run_figures_count_what_the_ticks_and_counters_say() -> None:
+    spec = chain_spec(settle_threshold_m=0.1)
+    t = [0.0, 0.5, 1.0]
+    poses = {
+        "root": [(0.0, 0.0, 0.0)] * 3,
+        "a": [(-1.0, 0.0, 0.0)] * 3,
+        "b": [(-1.0, -1.0, 0.0)] * 3,
+    }
+    samples = WorldSamples(
+        t_s=t, poses=poses, formation_error_m={"a": [0.5, 0.05, 0.0], "b": [0.5, 0.5, 0.0]}
+    )
+    ticks = [tick(0.0, None), tick(0.1, 0.0), tick(0.2, 0.0)]
+    braked = replace(ticks[2], action="brake", v_cmd=0.5)
+    counters = {"b": {"miss": 1, "stale": 2, "stopping": 4, "syn_points": 3}}
+    m = run_metrics(spec, "sim", 5, 1.0, {"b": [*ticks[:2], braked]}, samples, counters)
+    b = m["robots"]["b"]
+    assert (b["buffer_misses"], b["syn_points"], b["brake_ticks"], b["ticks"]) == (7, 3, 1, 3)
+    assert b["max_abs_v"] == 1.0 and b["max_abs_dv_dt"] == pytest.approx(10.0)  # from rest
+    assert m["robots"]["a"]["settle_time_s"] == 0.5 and b["settle_time_s"] == 1.0
+    assert m["all_settled"] and m["formation_settle_time_s"] == 1.0
+    assert m["robots"]["a"]["buffer_misses"] == 0 and m["robots"]["a"]["ticks"] == 0
+    samples.formation_error_m["b"][-1] = 0.5
+    m = run_metrics(spec, "sim", 5, 1.0, {}, samples, {})
+    assert not m["all_settled"] and m["formation_settle_time_s"] is None
