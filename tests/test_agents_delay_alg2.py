@@ -62,6 +62,7 @@ def test_a_message_later_than_the_bound_is_dropped_not_misplaced() -> None:
 
 def test_waits_until_the_first_message() -> None:
     buf = OrderedBuffer(params(0, 5))
+    assert buf.ring.size == 5 + 1  # MsgBuf[D̄ + 1]
     assert buf.tick(0, 0.0, []).status is Status.WAITING
 
 

@@ -127,3 +127,26 @@ def test_drift_across_a_period_moves_the_alignment_by_one_counted() -> None:
     assert all(-1e-6 <= lag < 1.0 for lag in lags), lags
     assert 3 <= buf.counters["syn_shift"] <= 4  # 200 s · 2000 ppm = 0.4 s: four crossings
     assert buf.counters["syn_realign"] == 0
+
+
+def test_a_syn_point_that_moves_idx_by_more_than_one_is_a_counted_realign() -> None:
+    """A message 3 periods beyond D̄ arriving with one at D fakes a syn point 3 periods off:
+    taken (the newest evidence), and counted; a new epoch forgets the alignment, so its
+    first syn point is neither a shift nor a realign."""
+    dmin, dmax = 1, 5
+    delays = {s: 3 for s in range(80)}
+    delays[40], delays[44] = dmax, dmin  # a true syn point at 45
+    delays[60], delays[64] = dmax + 3, dmin + 3  # both at 68: span D̄ − D, oldest at D̄ + 3
+    delays[65] = 2  # (not at 68 too)
+    buf = SynPointBuffer(params(dmin, dmax))
+    ests = run(buf, arrivals(delays), range(80))
+    assert [r for r, e in enumerate(ests) if e.syn_point] == [45, 68]
+    assert buf.counters["syn_realign"] == 1 and buf.counters["syn_shift"] == 0
+    assert target_step(ests[68].state) == 65  # 3 periods behind, as the fake says
+    later = {s: 3 for s in range(100)}
+    later[40], later[44] = dmax, dmin
+    inboxes = arrivals(later, epoch=1)
+    for r in range(100):
+        buf.tick(80 + r, (80 + r) * PERIOD, inboxes.get(r, []))
+    assert buf.counters["epoch_change"] == 1 and buf.counters["syn_realign"] == 1
+    assert buf.counters["syn_points"] == 3
