@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import numpy as np
-from delay_fixtures import PERIOD, TimedTick, arrivals, params, target_step, timed_link
+from delay_fixtures import (
+    PERIOD,
+    TimedTick,
+    arrivals,
+    leader_msg,
+    params,
+    target_step,
+    timed_link,
+)
 
 from synform.agents.clock import SkewedClock
 from synform.agents.delay import Status
 from synform.agents.delay.alg2_ordered_buffer import OrderedBuffer
+from synform.messages import Received
 
 
 def run(buf: OrderedBuffer, inboxes: dict, steps: range) -> list:
@@ -104,3 +113,19 @@ def test_a_reading_below_the_minimum_is_clamped_to_it_and_then_right() -> None:
     assert len(used) > 50
     assert all(abs(target_step(e.state) - tk.sender_step) < 1e-6 for tk, e in used)
     assert buf.counters["delay_below_bound"] == 1 and buf.counters["delay_above_bound"] == 0
+
+
+def test_every_epochs_first_reading_is_checked_and_the_bounds_themselves_pass() -> None:
+    buf = OrderedBuffer(params(1, 5))
+
+    def first_message(epoch: int, age_s: float) -> None:
+        m = leader_msg(0, epoch=epoch)  # stime 0: eq. 21 reads age_s
+        buf.tick(100 * epoch, age_s, [Received(m, age_s)])
+
+    first_message(0, 0.5)  # exactly D̄
+    first_message(1, 0.1)  # exactly D
+    assert buf.counters["delay_above_bound"] == buf.counters["delay_below_bound"] == 0
+    for epoch, age_s in enumerate((0.7, 0.8, 0.0, -3.0), start=2):
+        first_message(epoch, age_s)
+    assert buf.counters["delay_above_bound"] == 2 and buf.counters["delay_below_bound"] == 2
+    assert buf.counters["epoch_change"] == 5
