@@ -85,7 +85,10 @@ class UnifiedAgent:
 
     @property
     def counters(self) -> dict[str, int]:
-        return dict(self._source.counters) if self._source is not None else {}
+        out = dict(self._source.counters) if self._source is not None else {}
+        if self._mpc is not None:
+            out.update(self._mpc.counters)
+        return out
 
     @property
     def leader_epoch(self) -> int | None:

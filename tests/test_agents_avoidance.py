@@ -79,18 +79,21 @@ def test_objects_out_of_reach_leave_the_plan_as_without_avoidance() -> None:
     np.testing.assert_allclose(_drive(p, far, 40), _drive(p, (), 40), atol=1e-9)
 
 
-def test_what_the_robot_is_sent_keeps_the_bounds_whatever_iterate_the_solver_returns() -> None:
-    """An iterate cut short by ``max_iter`` may break the linearised bounds; the commands
-    sent never do (here a stand-in solver returns velocities far out of bounds)."""
+def test_an_iterate_out_of_bounds_is_never_sent_it_is_judged_unconverged() -> None:
+    """A solver that returns velocities far out of bounds (here a stand-in whose residuals
+    say it did not converge): what the robot is sent is braking within the bounds, and it
+    is counted, not clamped."""
     p = MpcParams()
     n_w = 5 * (p.horizon + 1) + 2 * p.horizon
     wild = np.random.default_rng(3).normal(0.0, 10.0, n_w)
 
     def solver(inputs):  # an NlpSolve: (x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0)
-        return wild.copy(), inputs[6], inputs[7]
+        return wild.copy(), inputs[6], inputs[7], np.array([0.0, 0.0, 0.0])
 
     mpc = MpcController(p, compiled=(lambda: solver, "stand-in"))
     sol = mpc.solve((1.0, 0.5, 0.2), (1.9, -1.5), (1.0, 0.1), 1.0, 0.5)
+    assert sol.outcome == "brake"  # the residuals are fine, its bounds are not
+    assert mpc.counters["solver_unconverged"] == mpc.counters["solver_brakes"] == 1
     cmds = np.vstack([[1.9, -1.5], sol.commands])
     assert np.abs(cmds[:, 0]).max() <= p.v_max_mps and np.abs(cmds[:, 1]).max() <= p.w_max_radps
     acc = np.abs(np.diff(cmds, axis=0)) / p.period_s

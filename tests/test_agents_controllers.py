@@ -13,7 +13,7 @@ from synform.agents.tracking_error import tracking_error
 from synform.sim_world.formation import formation_error_m
 from synform.sim_world.unicycle import step_pose
 
-CONVERGED = MpcParams(max_iter=50)  # one cold solve run to convergence: the NLP itself
+CONVERGED = MpcParams(max_iter=50, iter_budget=50)  # one cold solve to convergence: the NLP
 
 
 @pytest.fixture(scope="module")
@@ -21,13 +21,18 @@ def mpc() -> MpcController:
     return MpcController(CONVERGED)
 
 
-@pytest.mark.parametrize("params", [CONVERGED, MpcParams()], ids=["converged", "shipped_budget"])
-def test_mpc_respects_velocity_and_acceleration_bounds(params: MpcParams) -> None:
-    """Converged, or cut short by the shipped iteration budget from a cold start: the
-    commands keep the bounds either way."""
+@pytest.mark.parametrize(
+    ("params", "outcome"),
+    [(CONVERGED, "converged"), (MpcParams(), "converged"), (MpcParams(iter_budget=3), "brake")],
+    ids=["converged", "shipped_budget", "one_call"],
+)
+def test_mpc_respects_velocity_and_acceleration_bounds(params: MpcParams, outcome: str) -> None:
+    """A cold far start: solved within a large or the shipped budget (its continuations),
+    and with one call of three iterations not, so the robot brakes; the commands keep the
+    bounds in every case, with nothing clamped."""
     p = params
     sol = MpcController(p).solve((8.0, -6.0, 2.0), (0.0, 0.0), (1.0, 0.1), 1.0, math.pi / 6)
-    assert sol.ok or p.max_iter < CONVERGED.max_iter
+    assert sol.outcome == outcome
     assert np.isfinite(sol.commands).all()
     cmds = np.vstack([[0.0, 0.0], sol.commands])
     assert np.all(np.abs(cmds[:, 0]) <= p.v_max_mps + 1e-6)

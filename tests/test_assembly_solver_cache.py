@@ -32,9 +32,10 @@ def test_compiled_solver_is_cached_and_agrees_with_the_interpreted_one() -> None
     lib = compiled.backend.split("(")[1].rstrip(")")
     assert lib.endswith(".so") and solver_cache.cache_dir().as_posix() in lib
     interpreted = MpcController(MpcParams())
-    np.testing.assert_allclose(
-        compiled.solve(*ARGS).commands, interpreted.solve(*ARGS).commands, atol=1e-9
-    )
+    a, b = compiled.solve(*ARGS), interpreted.solve(*ARGS)
+    np.testing.assert_allclose(a.commands, b.commands, atol=1e-9)
+    # The same judgement (the residuals are computed in C by the compiled twin).
+    assert (a.outcome, a.iterations) == (b.outcome, b.iterations) == ("converged", 3)
 
 
 def test_a_different_problem_gets_a_different_binary() -> None:

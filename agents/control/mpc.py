@@ -16,11 +16,15 @@ step). So ``|Δv|/δ = |a_v| ≤ a_v_max`` holds exactly for the commands sent.
 Fig. 5 puts the R weights on ``W(0,0)``: a typo; they weigh the accelerations here.
 
 The NLP is solved by CasADi's ``sqpmethod`` with the ``qrqp`` QP solver, warm-started
-from the previous solution shifted by one period, at most ``max_iter`` iterations (a bound on
-the solve's time; the commands sent are held to the bounds whatever iterate comes back), with
-a Gauss-Newton Hessian for the avoidance penalty (or IPOPT, for comparison). The shell may
-hand the controller a compiled twin of :func:`nlp_solver` (``synform.assembly.solver_cache``),
-as a factory of :data:`NlpSolve` calls; the core itself never compiles or loads a library.
+from the previous solution shifted by one period, ``max_iter`` iterations per call (the
+real-time iteration), with a Gauss-Newton Hessian for the avoidance penalty (or IPOPT, for
+comparison). Each result is judged by its KKT residuals (``convergence``); one that has not
+converged is continued from its iterate, ``max_iter`` iterations at a time, up to
+``iter_budget`` iterations per instant. Still not converged: the previous plan shifted by
+one period while it is feasible, else braking within the bounds (``fallback``), counted.
+The shell may hand the controller a compiled twin of :func:`judged_solver`
+(``synform.assembly.solver_cache``), as a factory of :data:`NlpSolve` calls; the core itself
+never compiles or loads a library.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from synform.agents.control import fallback, terminal
 from synform.agents.control.avoidance import (
     NO,
     avoidance_gaps,
@@ -39,6 +44,7 @@ from synform.agents.control.avoidance import (
     object_params,
     own_position,
 )
+from synform.agents.control.convergence import TOL_STEP, Residuals, dual_tolerance, judged
 from synform.agents.tracking_error import error_rates, frame_error_rates, slot_velocity
 
 NX, NU = 5, 2  # states (e_x, e_y, e_θ, v, ω), controls
@@ -55,13 +61,16 @@ class MpcParams:
     d_m: float = 0.2  # handling-point distance d [m]
     q: tuple[float, float, float] = (0.8, 0.8, 0.4)  # weights on e_x, e_y, e_θ (eq. 30)
     r: tuple[float, float] = (0.2, 0.2)  # weights on a_v, a_ω (eq. 30)
-    q_terminal: tuple[float, float, float] = (1.0, 1.0, 1.0)  # WN of Fig. 5
+    q_terminal: tuple[float, float, float] = (1.0, 1.0, 1.0)  # WN of Fig. 5 ("identity")
+    terminal: str = "identity"  # "identity": Fig. 5's WN; "lqr": the DARE's cost-to-go
+    terminal_twist: tuple[float, float] = (1.0, 0.0)  # "lqr": the reference it is designed at
     v_max_mps: float = 2.0
     w_max_radps: float = 2.0
     a_v_max_mps2: float = 5.0
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
-    max_iter: int = 3  # SQP iterations per solve: a bound on its time (real-time iteration)
+    max_iter: int = 3  # SQP iterations per solver call (real-time iteration)
+    iter_budget: int = 12  # SQP iterations per instant: unconverged calls continue up to it
     reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
     q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
     avoid_slots: int = 4  # sensed objects the controller keeps its distance from
@@ -69,9 +78,12 @@ class MpcParams:
     avoid_weight: float = 200.0  # penalty weight of the soft safety distance
 
 
-# One NLP solve: CasADi's nlpsol inputs in their order (x0, p, lbx, ubx, lbg, ubg, lam_x0,
-# lam_g0) to (x, lam_x, lam_g), as flat float arrays the caller may keep.
-NlpSolve = Callable[[Sequence[np.ndarray]], tuple[np.ndarray, np.ndarray, np.ndarray]]
+# One judged NLP solve (:func:`judged_solver`): CasADi's nlpsol inputs in their order (x0,
+# p, lbx, ubx, lbg, ubg, lam_x0, lam_g0) to (x, lam_x, lam_g, kkt), as flat float arrays the
+# caller may keep.
+NLP_OUT = ("x", "lam_x", "lam_g", "kkt")
+Arrays4 = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+NlpSolve = Callable[[Sequence[np.ndarray]], Arrays4]
 
 
 def casadi_nlp(fn: ca.Function) -> Callable[[], NlpSolve]:
@@ -79,20 +91,29 @@ def casadi_nlp(fn: ca.Function) -> Callable[[], NlpSolve]:
 
     names = fn.name_in()
 
-    def solve(inputs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def solve(inputs: Sequence[np.ndarray]) -> Arrays4:
         res = fn.call(dict(zip(names, inputs, strict=True)))
-        return tuple(res[k].full().ravel() for k in ("x", "lam_x", "lam_g"))  # type: ignore[return-value]
+        return tuple(res[k].full().ravel() for k in NLP_OUT)  # type: ignore[return-value]
 
     return lambda: solve
 
 
+OUTCOMES = ("converged", "fallback", "brake")
+
+
 @dataclass(frozen=True, slots=True)
 class MpcSolution:
-    commands: np.ndarray  # (N, 2): velocity command applied over each period
-    errors: np.ndarray  # (N + 1, 3): predicted tracking error
+    commands: np.ndarray  # (N, 2): velocity command applied over each period, within bounds
+    errors: np.ndarray  # (N + 1, 3): predicted tracking error (of the solver's last iterate)
     solve_ms: float | None  # wall time of the solve, when the caller passed a timer
-    ok: bool  # solver converged (or, for one-shot settings, returned a finite iterate)
-    status: str
+    outcome: str  # OUTCOMES: the solution, the previous plan shifted, or braking
+    status: str  # the judgement: iterations and KKT residuals
+    iterations: int  # SQP iterations spent this instant
+
+    @property
+    def ok(self) -> bool:
+        """The solver converged (``commands`` is its solution)."""
+        return self.outcome == "converged"
 
 
 def _paper_rates(e: ca.SX, v: ca.SX, w: ca.SX, par: ca.SX) -> ca.SX:
@@ -134,9 +155,8 @@ def n_params(p: MpcParams) -> int:
 
 
 @functools.lru_cache(maxsize=8)
-def nlp_solver(p: MpcParams) -> ca.Function:
-    """The interpreted NLP solver for ``p``; built once per process and parameter set
-    (robots with the same parameters share it: warm starts live in each controller)."""
+def _problem(p: MpcParams) -> tuple[dict, dict]:
+    """Fig. 5's NLP for ``p`` (an ``nlpsol`` problem dict) and its solver options."""
     n = p.horizon
     xs = ca.SX.sym("X", NX, n + 1)
     us = ca.SX.sym("U", NU, n)
@@ -168,11 +188,10 @@ def nlp_solver(p: MpcParams) -> ca.Function:
         px, py = own_position(xs[:3, k + 1], frames[k + 1], d)
         gaps = avoidance_gaps(px, py, k + 1, objects, p.period_s, p.avoid_slots)
         avoid.append(np.sqrt(p.avoid_weight) * ca.fmax(gaps, 0))
-    track.append(qn * xs[:3, n])
+    track.append(_terminal_residual(p, xs[:, n], twists[n - 1], qn))
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     track, avoid, g = ca.vertcat(*track), ca.vertcat(*avoid), ca.vertcat(*g)
     nlp = {"x": w, "f": ca.sumsqr(track) + ca.sumsqr(avoid), "g": g, "p": par}
-    name = "mpc" if p.reference == "paper" else f"mpc_{p.reference}"
     opts = _options(p)
     if p.solver == "sqp":
         # The Hessian of the Lagrangian, except that the avoidance penalty's part is its
@@ -185,7 +204,46 @@ def nlp_solver(p: MpcParams) -> ca.Function:
         opts["hess_lag"] = ca.Function(
             "nlp_hess_l", [w, par, sigma, lam], [hess], ["x", "p", "lam_f", "lam_g"], ["hess"]
         )
+    return nlp, opts
+
+
+@functools.lru_cache(maxsize=8)
+def nlp_solver(p: MpcParams) -> ca.Function:
+    """The interpreted NLP solver for ``p``; built once per process and parameter set
+    (robots with the same parameters share it: warm starts live in each controller)."""
+    nlp, opts = _problem(p)
+    name = "mpc" if p.reference == "paper" else f"mpc_{p.reference}"
     return ca.nlpsol(name, _solver_plugin(p), nlp, opts)
+
+
+@functools.lru_cache(maxsize=8)
+def judged_solver(p: MpcParams) -> ca.Function:
+    """:func:`nlp_solver` with the KKT residuals of its result (``convergence.judged``):
+    what the controller calls, interpreted or compiled."""
+    return judged(nlp_solver(p), _problem(p)[0])
+
+
+def _terminal_residual(p: MpcParams, x_n: ca.SX, twist: ca.SX, qn: np.ndarray) -> ca.SX:
+    """The terminal cost's residual (its square is the cost): Fig. 5's ``WN`` on the error,
+    or the LQR cost-to-go ``zᵀPz`` of ``z = (e, v − v_r, ω − ω_r)``, ``r`` the last period's
+    reference."""
+    if p.terminal == "identity":
+        return qn * x_n[:3]
+    if p.terminal == "lqr":
+        z = ca.vertcat(x_n[:3], x_n[3] - twist[0], x_n[4] - twist[2])
+        return ca.mtimes(np.linalg.cholesky(terminal_weight(p)).T, z)
+    raise ValueError(f"controller.terminal: unknown {p.terminal!r} (use 'identity' or 'lqr')")
+
+
+@functools.lru_cache(maxsize=8)
+def terminal_weight(p: MpcParams) -> np.ndarray:
+    """``P`` of the DARE for the NLP's stage cost, linearised at ``p.terminal_twist``
+    (``terminal``)."""
+    step = _discrete_model(p, _slot_rates, NP_STAGE + 1)
+    v_r, w_r = terminal.design_twist(*p.terminal_twist)
+    a, b = terminal.linearized(step, v_r, w_r, p.d_m)
+    qv = p.q_velocity if p.reference == "slot" else (0.0, 0.0)
+    return terminal.dare(a, b, np.diag([*p.q, *qv]), np.diag(p.r))
 
 
 def _solver_plugin(p: MpcParams) -> str:
@@ -235,9 +293,13 @@ class MpcController:
     """One controller per robot, reused every period.
 
     ``timer`` (e.g. ``time.perf_counter``) is injected by the shell that wants solve times;
-    the controller itself never reads a clock. ``compiled`` is a ``(factory, description)``
-    pair whose factory makes the :data:`NlpSolve` that stands in for :func:`nlp_solver` (same
-    problem, compiled by the shell); each controller makes its own (its own workspace).
+    the controller itself never reads a clock (its iteration budget is a count, so the sim
+    stays deterministic). ``compiled`` is a ``(factory, description)`` pair whose factory
+    makes the :data:`NlpSolve` that stands in for :func:`judged_solver` (same problem, compiled
+    by the shell); each controller makes its own (its own workspace). ``counters`` are
+    cumulative: ``solver_unconverged`` (instants whose budget ended unconverged),
+    ``solver_fallbacks`` and ``solver_brakes`` (what was applied instead),
+    ``solver_continued`` (instants that needed more than one call).
     """
 
     def __init__(
@@ -249,15 +311,17 @@ class MpcController:
         self.params = p = params
         self._timer = timer
         n = p.horizon
-        # Only the interpreted solver keeps statistics (success, return status).
-        self._stats: Callable[[], dict] | None = None
         if compiled is None:
-            fn = nlp_solver(p)
-            self._nlp, self._stats = casadi_nlp(fn)(), fn.stats
+            self._nlp = casadi_nlp(judged_solver(p))()
             self.backend = f"{p.solver} interpreted"
         else:
             make, self.backend = compiled
             self._nlp = make()
+        self._tol_dual = dual_tolerance(p.r, p.period_s)
+        self._calls = max(1, -(-max(p.iter_budget, p.max_iter) // p.max_iter))
+        self.counters = dict.fromkeys(
+            ("solver_unconverged", "solver_fallbacks", "solver_brakes", "solver_continued"), 0
+        )
 
         inf = np.inf
         x_lo = np.tile([-inf, -inf, -inf, -p.v_max_mps, -p.w_max_radps], (n + 1, 1))
@@ -266,6 +330,8 @@ class MpcController:
         u_hi = np.tile([p.a_v_max_mps2, p.a_w_max_radps2], (n, 1))
         self._lbw = np.concatenate([x_lo.ravel(), -u_hi.ravel()])
         self._ubw = np.concatenate([x_hi.ravel(), u_hi.ravel()])
+        self._v_max = (p.v_max_mps, p.w_max_radps)
+        self._dv_max = (p.a_v_max_mps2 * p.period_s, p.a_w_max_radps2 * p.period_s)
         self._g0 = np.zeros(NX * (n + 1))
         self._nx_all = NX * (n + 1)
         self._w0 = np.zeros(self._nx_all + NU * n)
@@ -273,12 +339,16 @@ class MpcController:
         self._lam_w = np.zeros(self._w0.size)
         self._lam_g = np.zeros(self._nx_all)
         self._no_objects = object_params((0.0, 0.0, 0.0), (), 0.0, 0.0, p.avoid_slots)
+        self._plan: np.ndarray | None = None  # the commands last applied (a solution's)
+        self._plan_age = 0  # periods since that plan was solved
 
     def reset(self) -> None:
-        """Forget the warm start (after a jump in the problem, e.g. a new leader epoch)."""
+        """Forget the warm start and the last plan (after a jump in the problem, e.g. a new
+        leader epoch)."""
         self._w0[:] = 0.0
         self._lam_w = np.zeros(self._w0.size)
         self._lam_g = np.zeros(self._nx_all)
+        self._plan = None
 
     def solve(
         self,
@@ -313,12 +383,9 @@ class MpcController:
         own = (*error, *own_velocity, heading_rad, p.d_m)
         return self._solve(np.concatenate((own, twists.ravel())), objects)
 
-    def _solve(self, own: np.ndarray, objects: np.ndarray | None) -> MpcSolution:
-        """One solve; ``own`` starts with ``x0 = (e, v_i, ω_i)`` and ``θ_i``."""
-        p = self.params
-        n = p.horizon
-        par = np.concatenate((own, self._no_objects if objects is None else objects))
-        # Warm start: the previous solution shifted one period; its first state is x0.
+    def _warm_start(self, par: np.ndarray) -> np.ndarray:
+        """The previous iterate shifted one period; its first state is ``x0``."""
+        p, n = self.params, self.params.horizon
         w0, prev, nx = self._w_init, self._w0, self._nx_all
         w0[:NX] = par[:NX]
         w0[NX : NX * n] = prev[2 * NX : nx]  # states 2..N
@@ -329,45 +396,59 @@ class MpcController:
         # the (linear) velocity dynamics, which an iterate cut short then still does.
         states = w0[:nx].reshape(n + 1, NX)
         states[1:, 3:] = states[0, 3:] + np.cumsum(w0[nx:].reshape(n, NU), axis=0) * p.period_s
+        return w0
+
+    def _solve(self, own: np.ndarray, objects: np.ndarray | None) -> MpcSolution:
+        """One instant; ``own`` starts with ``x0 = (e, v_i, ω_i)`` and ``θ_i``."""
+        p = self.params
+        n = p.horizon
+        par = np.concatenate((own, self._no_objects if objects is None else objects))
+        current = (float(par[3]), float(par[4]))
+        w, lam_w, lam_g = self._warm_start(par), self._lam_w, self._lam_g
         t0 = self._timer() if self._timer is not None else None
-        w, lam_w, lam_g = self._nlp(
-            (w0, par, self._lbw, self._ubw, self._g0, self._g0, self._lam_w, self._lam_g)
-        )
+        calls = 0
+        while calls < self._calls:
+            w_in, calls = w, calls + 1
+            w, lam_w, lam_g, kkt = self._nlp(
+                (w_in, par, self._lbw, self._ubw, self._g0, self._g0, lam_w, lam_g)
+            )
+            res = Residuals.of(kkt, w)
+            commands = w[: self._nx_all].reshape(n + 1, NX)[1:, 3:]
+            done = res.converged(self._tol_dual) and fallback.feasible(
+                commands, current, self._v_max, self._dv_max
+            )
+            step = float(np.abs(w - w_in).max())
+            if done or not step > TOL_STEP:  # converged, stalled, or not finite
+                break
         solve_ms = None if t0 is None else 1e3 * (self._timer() - t0)  # type: ignore[misc]
-        # A compiled solver keeps no statistics: it succeeded if its iterate is finite.
-        stats = self._stats() if self._stats else {"success": True, "return_status": "compiled"}
-        finite = bool(np.isfinite(w).all())
-        if finite:
+        iterations = calls * p.max_iter
+        self.counters["solver_continued"] += calls > 1
+        if np.isfinite(w).all():  # the next warm start, converged or not (real-time iteration)
             self._w0, self._lam_w, self._lam_g = w, lam_w, lam_g
         else:
             self.reset()
-        xs = w[: self._nx_all].reshape(n + 1, NX)
-        return MpcSolution(
-            commands=self._within_bounds(xs[1:, 3:], par[3:NX]),
-            errors=xs[:, :3].copy(),
-            solve_ms=solve_ms,
-            ok=finite and bool(stats.get("success", False)),
-            status=str(stats.get("return_status", "unknown")),
+        status = (
+            f"{iterations} it, primal {res.primal:.1e} dual {res.dual:.1e} "
+            f"compl {res.complementary:.1e}"
         )
+        if done:
+            outcome, plan, self._plan_age = "converged", commands.copy(), 0
+        else:
+            self.counters["solver_unconverged"] += 1
+            outcome, plan = self._instead(current)
+        self._plan = plan
+        xs = w[: self._nx_all].reshape(n + 1, NX)
+        return MpcSolution(plan, xs[:, :3].copy(), solve_ms, outcome, status, iterations)
 
-    def _within_bounds(self, commands: np.ndarray, current: np.ndarray) -> np.ndarray:
-        """``commands`` held to the velocity and acceleration bounds from the current velocity.
-
-        A converged solution already is (this changes nothing); an iterate that ran out of
-        iterations may not be, and what the robot is sent must be, whatever the solver did.
-        On Python floats: per-element numpy calls would cost more than the solve's overhead."""
+    def _instead(self, current: tuple[float, float]) -> tuple[str, np.ndarray]:
+        """The previous plan shifted one period while it is feasible and not past its
+        horizon, else braking (docs/control.md, "Converged or safe")."""
         p = self.params
-        dv, dw = p.a_v_max_mps2 * p.period_s, p.a_w_max_radps2 * p.period_s
-        v_max, w_max = p.v_max_mps, p.w_max_radps
-        v, w = current.tolist()
-        out = []
-        for cv, cw in commands.tolist():
-            v = _clamp(_clamp(cv, v - dv, v + dv), -v_max, v_max)
-            w = _clamp(_clamp(cw, w - dw, w + dw), -w_max, w_max)
-            out.append((v, w))
-        return np.array(out)
-
-
-def _clamp(x: float, lo: float, hi: float) -> float:
-    """``x`` within ``[lo, hi]``; NaN stays NaN, as with ``np.clip``."""
-    return lo if x < lo else hi if x > hi else x
+        if self._plan is not None and self._plan_age + 1 < p.horizon:
+            plan = fallback.shifted(self._plan)
+            if fallback.feasible(plan, current, self._v_max, self._dv_max):
+                self._plan_age += 1
+                self.counters["solver_fallbacks"] += 1
+                return "fallback", plan
+        self.counters["solver_brakes"] += 1
+        return "brake", fallback.brake(current, self._dv_max, p.horizon)

@@ -17,6 +17,8 @@ from synform.scenario.schema import Scenario
 
 def mpc_params(scn: Scenario) -> MpcParams:
     c = scn.controller
+    root = next(r.reference for r in scn.robots.values() if r.leader is None)
+    assert root is not None, "the schema gives the root a reference"
     return MpcParams(
         horizon=c.horizon,
         period_s=scn.period_s,
@@ -24,12 +26,15 @@ def mpc_params(scn: Scenario) -> MpcParams:
         q=c.q,
         r=c.r,
         q_terminal=c.q_terminal,
+        terminal=c.terminal,
+        terminal_twist=(root.v_mps, root.w_radps),
         v_max_mps=c.v_max_mps,
         w_max_radps=c.w_max_radps,
         a_v_max_mps2=c.a_v_max_mps2,
         a_w_max_radps2=c.a_w_max_radps2,
         solver=c.solver,
         max_iter=c.max_iter,
+        iter_budget=c.iter_budget,
         reference=c.reference,
         q_velocity=c.q_velocity,
         avoid_slots=c.avoid_slots,

@@ -29,7 +29,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from synform.agents.control.mpc import MpcParams, NlpSolve, casadi_nlp, nlp_solver
+from synform.agents.control.mpc import (
+    NLP_OUT,
+    Arrays4,
+    MpcParams,
+    NlpSolve,
+    casadi_nlp,
+    judged_solver,
+)
 
 CC = os.environ.get("CC", "gcc")
 CFLAGS = ("-O2", "-fPIC", "-shared")
@@ -81,7 +88,7 @@ class CompiledNlp:
             raise ValueError(f"{name}: sparse arguments are not supported")
         self._numel_in = [fn.numel_in(i) for i in range(fn.n_in())]
         self._numel_out = [fn.numel_out(i) for i in range(fn.n_out())]
-        self._kept = [fn.index_out(k) for k in ("x", "lam_x", "lam_g")]
+        self._kept = [fn.index_out(k) for k in NLP_OUT]
 
     def __call__(self) -> NlpSolve:
         return _Workspace(self._call, self._sizes, self._numel_in, self._numel_out, self._kept)
@@ -112,13 +119,12 @@ class _Workspace:
         self._iw, self._w = np.zeros(n_iw, dtype=np.int64), np.zeros(n_w)
         self._work = (self._iw.ctypes.data, self._w.ctypes.data)  # the arrays stay alive
 
-    def __call__(self, inputs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, inputs: Sequence[np.ndarray]) -> Arrays4:
         for buf, a in zip(self._ins, inputs, strict=True):
             buf[:] = a
-        x, lam_x, lam_g = self._kept
         if self._call(self._arg, self._res, *self._work, 0) != 0:
-            x[:] = np.nan  # a failed evaluation: the controller starts over
-        return x.copy(), lam_x.copy(), lam_g.copy()
+            self._kept[0][:] = np.nan  # a failed evaluation: the controller starts over
+        return tuple(k.copy() for k in self._kept)  # type: ignore[return-value]
 
 
 def compiled(fn: ca.Function) -> tuple[Callable[[], NlpSolve], str]:
@@ -158,5 +164,5 @@ def mpc_solver(params: MpcParams, codegen: bool) -> tuple[Callable[[], NlpSolve]
     cache (compiled now if it is not there yet), or None to run it interpreted."""
     if not codegen or params.solver != "sqp":
         return None
-    solver, how = compiled(nlp_solver(params))
+    solver, how = compiled(judged_solver(params))
     return solver, f"{params.solver} {how}"

@@ -71,13 +71,19 @@ class ControllerCfg(_Strict):
     d_m: Positive = 0.2
     q: tuple[NonNeg, NonNeg, NonNeg] = (0.8, 0.8, 0.4)
     r: tuple[NonNeg, NonNeg] = (0.2, 0.2)
-    q_terminal: tuple[NonNeg, NonNeg, NonNeg] = (1.0, 1.0, 1.0)
+    q_terminal: tuple[NonNeg, NonNeg, NonNeg] = (1.0, 1.0, 1.0)  # terminal = "identity"
+    # "identity": Fig. 5's terminal weight q_terminal on the error; "lqr": the LQR cost-to-go
+    # of the error dynamics at the root's reference twist (docs/control.md)
+    terminal: Literal["identity", "lqr"] = "identity"
     v_max_mps: Positive = 2.0
     w_max_radps: Positive = 2.0
     a_v_max_mps2: Positive = 5.0
     a_w_max_radps2: Positive = 5.0
     solver: Literal["sqp", "ipopt"] = "sqp"
-    max_iter: Annotated[int, Field(ge=1, le=1000)] = 3
+    max_iter: Annotated[int, Field(ge=1, le=1000)] = 3  # SQP iterations per solver call
+    # SQP iterations per instant: an unconverged call continues, max_iter at a time, up to
+    # this many (docs/control.md, "Converged or safe")
+    iter_budget: Annotated[int, Field(ge=1, le=10000)] = 12
     # docs/control.md: what the error is measured against, and the slot reference's terms.
     reference: Literal["paper", "slot"] = "paper"
     slot_blend_mps: Positive = 0.1  # below this forward speed the slot takes the leader's heading
