@@ -173,3 +173,131 @@ def sync(
     if png_path is not None:
         write_png(png_path, res)
         console.print(f"png: {png_path}")
+
+
+def robustness_table(res: Mapping) -> Table:
+    t = Table(
+        title=f"robustness of {res['scenario']}: {res['param']} over seeds "
+        f"{', '.join(map(str, res['seeds']))}"
+    )
+    for col in ("variant", res["param"], "settled", "settle s", "steady m", "max after m"):
+        t.add_column(col, justify="left" if col == "variant" else "right")
+    for col in ("collisions", "unconv.", "fallbacks", "brakes"):
+        t.add_column(col, justify="right")
+    for vname, values in res["results"].items():
+        for value, c in values.items():
+            n = c["counters"]
+            t.add_row(
+                vname,
+                value,
+                "yes" if c["all_settled"] else "NO",
+                _f(c["settle_time_s"], "{:.1f}"),
+                _f(c["steady_rms_m"], "{:.3f}"),
+                _f(c["max_error_after_settle_m"], "{:.3f}"),
+                str(c["collisions"]),
+                str(n["solver_unconverged"]),
+                str(n["solver_fallbacks"]),
+                str(n["solver_brakes"]),
+            )
+        t.add_section()
+    t.caption = (
+        "worst follower, worst seed: settled = every follower of every seed settled; "
+        "max after = largest error after first settling; counters summed over robots and seeds"
+    )
+    return t
+
+
+def write_robustness_png(path: Path, res: Mapping) -> None:
+    """Worst steady RMS and settle time against the swept value, one curve per variant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (rms, settle) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for vname, values in res["results"].items():
+        xs = list(values)
+        rms.plot(
+            xs, [c["steady_rms_m"] or float("nan") for c in values.values()], "o-", label=vname
+        )
+        settle.plot(xs, [c["settle_time_s"] or float("nan") for c in values.values()], "o-")
+    rms.set_ylabel("worst steady RMS (m)")
+    rms.set_yscale("log")
+    rms.legend(fontsize=8)
+    settle.set_ylabel("worst settle time (s)")
+    settle.set_xlabel(f"{res['param']} (missing: some follower never settled)")
+    fig.suptitle(f"{res['scenario']}", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@study.command("robustness")
+@click.argument("scenario")
+@click.option("--param", "key", required=True, help="The scenario key swept (a --set path).")
+@click.option(
+    "--values", required=True, help="Comma-separated TOML values of --param, e.g. 5,10,20."
+)
+@click.option("--seeds", type=click.IntRange(1, 1000), default=2, show_default=True,
+              help="Runs per value: seeds 1..N.")  # fmt: skip
+@click.option(
+    "--variant",
+    "variant_texts",
+    multiple=True,
+    metavar="NAME=SET[,SET]",
+    help="A curve of its own: NAME and the --set group it adds (repeatable).",
+)
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Runs simulated in parallel processes.")  # fmt: skip
+@set_option
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--png", "png_path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@config_errors
+def robustness(
+    scenario: str,
+    key: str,
+    values: str,
+    seeds: int,
+    variant_texts: tuple[str, ...],
+    jobs: int,
+    overrides: tuple[str, ...],
+    json_path: Path | None,
+    png_path: Path | None,
+    quiet: bool,
+) -> None:
+    """Sweep one scenario key of SCENARIO over values and seeds (docs/control.md)."""
+    from synform.sim.robustness import parse_variant, run_study, split_top_level
+
+    if png_path is not None and png_path.suffix.lower() != ".png":
+        fail(f"--png {png_path}: expected a .png path")
+    swept = split_top_level(values)
+    if not swept:
+        fail("--values: expected at least one value")
+    try:
+        variants = dict(parse_variant(v) for v in variant_texts) or None
+    except ValueError as exc:
+        fail(str(exc))
+    runs = len(swept) * seeds * (len(variants) if variants else 1)
+    with Progress(
+        TextColumn("[bold]study robustness[/]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        disable=quiet,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("runs", total=runs)
+        res = run_study(
+            scenario, key, swept, range(1, seeds + 1), overrides, variants, jobs,
+            progress=lambda: bar.advance(task),
+        )  # fmt: skip
+    console.print(robustness_table(res))
+    if json_path is not None:
+        write_json(json_path, res)
+        console.print(f"json: {json_path}")
+    if png_path is not None:
+        write_robustness_png(png_path, res)
+        console.print(f"png: {png_path}")
