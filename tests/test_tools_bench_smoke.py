@@ -18,10 +18,13 @@ def bench(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_bench_mpc_writes_json(tmp_path: Path) -> None:
-    res = bench("mpc", "--steps", "20", "--clock", "thread", "--json", str(tmp_path / "b.json"))
+    res = bench(
+        "mpc", "--steps", "20", "--clock", "thread", "--horizon", "10",
+        "--json", str(tmp_path / "b.json"),
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
     out = json.loads((tmp_path / "b.json").read_text())
-    assert out["clock"] == "thread"
+    assert out["clock"] == "thread" and out["horizon"] == 10
     for side in ("shipped", "ipopt", "slot"):
         assert {"p50_ms", "p99_ms", "max_ms"} <= set(out[side])
     assert {"speedup_p50", "max_trajectory_diff_m"} <= set(out)

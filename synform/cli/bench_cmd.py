@@ -51,13 +51,22 @@ def bench() -> None:
     help="Time solves on the wall clock, or in the thread's CPU time (not counting the time "
     "other processes take the core: for a shared machine).",
 )
+@click.option(
+    "--horizon",
+    type=click.IntRange(1, 100),
+    default=None,
+    help="The MPC's horizon N (default: the scenario's, 10).",
+)
 @json_option
-def mpc(steps: int, clock: str, json_path: Path | None) -> None:
+def mpc(steps: int, clock: str, horizon: int | None, json_path: Path | None) -> None:
     """Shipped controller vs CasADi + IPOPT on the same closed loop (also: the slot reference,
     and four sensed obstacles)."""
     with console.status("closed loop") as status:
         result = bench_mpc.run(
-            steps, progress=lambda name: status.update(f"closed loop: {name}"), clock=clock
+            steps,
+            progress=lambda name: status.update(f"closed loop: {name}"),
+            clock=clock,
+            horizon=horizon,
         )
     _emit(result, json_path)
 

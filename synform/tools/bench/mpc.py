@@ -37,10 +37,12 @@ def _closed_loop(
     reference: str,
     sensed: tuple[Sensed, ...] = (),
     timer: Callable[[], float] = time.perf_counter,
+    horizon: int | None = None,
 ) -> dict:
-    scn = load_scenario(
-        resolve_scenario("paper_4_1_circle"), [f'controller.reference="{reference}"']
-    )
+    sets = [f'controller.reference="{reference}"']
+    if horizon is not None:
+        sets.append(f"controller.horizon={horizon}")
+    scn = load_scenario(resolve_scenario("paper_4_1_circle"), sets)
     specs = {rid: assembly.agent_spec(scn, rid) for rid in ("leader", "f1")}
     specs = {
         rid: dataclasses.replace(
@@ -73,6 +75,7 @@ def _closed_loop(
         "python_overhead": summary_ms(overhead),
         "poses": np.asarray(poses),
         "radius_m": specs["f1"].radius_m,
+        "horizon": scn.controller.horizon,
     }
 
 
@@ -90,9 +93,13 @@ def _beside(path: np.ndarray, steps: int) -> tuple[Sensed, ...]:
 
 
 def run(
-    steps: int = 600, progress: Callable[[str], None] | None = None, clock: str = "wall"
+    steps: int = 600,
+    progress: Callable[[str], None] | None = None,
+    clock: str = "wall",
+    horizon: int | None = None,
 ) -> dict:
-    """Every closed loop, its solves timed by ``CLOCKS[clock]``."""
+    """Every closed loop, its solves timed by ``CLOCKS[clock]``; ``horizon`` replaces the
+    scenario's N."""
     timer = CLOCKS[clock]
     out = {}
     runs = (
@@ -103,16 +110,17 @@ def run(
     for name, solver, codegen, reference in runs:
         if progress:
             progress(name)
-        out[name] = _closed_loop(solver, codegen, steps, reference, timer=timer)
+        out[name] = _closed_loop(solver, codegen, steps, reference, timer=timer, horizon=horizon)
     if progress:
         progress("obstacles")
     sensed = _beside(out["shipped"]["poses"], steps)
-    out["obstacles"] = _closed_loop("sqp", True, steps, "paper", sensed, timer)
+    out["obstacles"] = _closed_loop("sqp", True, steps, "paper", sensed, timer, horizon)
     diff = np.hypot(*(out["shipped"]["poses"][:, :2] - out["ipopt"]["poses"][:, :2]).T)
     result = {
         "steps": steps,
         "clock": clock,
         "scenario": "paper_4_1_circle (f1)",
+        "horizon": out["shipped"]["horizon"],
         "max_trajectory_diff_m": float(diff.max()),
         "trajectory_tolerance_m": 1e-3,
     }
