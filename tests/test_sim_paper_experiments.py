@@ -44,11 +44,17 @@ def test_4_1_both_followers_settle_on_the_line(line):
         assert line["robots"][f]["steady_rms_m"] < 0.01
 
 
-def test_4_1_circle_keeps_the_rotating_formation_optimum(circle):
-    # A rotating formation has a nonzero optimum with the paper's cost: about 0.1 m here.
+def test_4_1_circle_offset_is_a_short_horizon_effect_that_falls_with_n(circle):
+    """On a curve the paper's error has no equilibrium at 0, so f1 keeps an offset; at the
+    paper's N = 10 it is mostly the short horizon's (docs/control.md): twice the horizon
+    leaves well under half of it, and neither run converges by falling back."""
     f1 = circle["robots"]["f1"]
     assert f1["settle_time_s"] is not None
-    assert 0.05 < f1["steady_rms_m"] < 0.15
+    assert f1["counters"]["solver_unconverged"] == 0
+    longer = run("paper_4_1_circle", ["controller.horizon=20", "controller.codegen=false"])
+    f1_20 = longer["robots"]["f1"]
+    assert f1_20["settle_time_s"] is not None
+    assert 0.0 < f1_20["steady_rms_m"] < 0.5 * f1["steady_rms_m"]
 
 
 def test_4_2_alg2_converges_under_delay_while_the_naive_follower_does_not():

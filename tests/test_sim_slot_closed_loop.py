@@ -39,11 +39,12 @@ def test_every_follower_holds_its_slot_on_a_curve(v: float, w: float) -> None:
     m = simulate(small_default(("leader", "f1", "f2"), 30.0, ref), seed=7).metrics
     for rid, r in followers(m).items():
         assert r["steady_rms_m"] <= 0.02, rid
-    # The paper's reference on the same path cannot: e = 0 is not its equilibrium.
+    # The paper's reference on the same path cannot meet that bound: e = 0 is not its
+    # equilibrium, so every follower keeps an offset (whose size depends on the horizon).
     paper = simulate(
         small_default(("leader", "f1", "f2"), 30.0, [*ref, 'controller.reference="paper"']), seed=7
     ).metrics
-    assert all(r["steady_rms_m"] > 0.1 for r in followers(paper).values())
+    assert all(r["steady_rms_m"] > 0.02 for r in followers(paper).values())
 
 
 def test_paper_4_1_circle_with_the_slot_reference_holds_f1_within_a_centimetre() -> None:
