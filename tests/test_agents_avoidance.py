@@ -98,3 +98,17 @@ def test_an_iterate_out_of_bounds_is_never_sent_it_is_judged_unconverged() -> No
     assert np.abs(cmds[:, 0]).max() <= p.v_max_mps and np.abs(cmds[:, 1]).max() <= p.w_max_radps
     acc = np.abs(np.diff(cmds, axis=0)) / p.period_s
     assert acc[:, 0].max() <= p.a_v_max_mps2 + 1e-9 and acc[:, 1].max() <= p.a_w_max_radps2 + 1e-9
+
+
+def test_the_penalty_covers_only_the_avoidance_horizon_of_a_long_prediction() -> None:
+    """N = 30 (3 s): an obstacle on the straight path that the robot reaches only after
+    2 s is beyond the 1 s avoidance horizon and leaves the plan as without it; with the
+    penalty over the whole prediction it bends the plan."""
+    p = MpcParams(horizon=30)
+    args = ((0.0, 0.0, 0.0), (1.0, 0.0), (1.0, 0.0), 1.0, 0.0, 0.0)
+    ahead = object_params((0.0, 0.0, 0.0), (Sensed(2.6, 0.0, 0.3),), 0.2, 0.3, p.avoid_slots)
+    free = MpcController(p).solve(*args).commands
+    near = MpcController(p).solve(*args, ahead).commands
+    np.testing.assert_allclose(near, free, atol=1e-9)
+    whole = MpcParams(horizon=30, avoid_horizon_s=3.0)
+    assert np.abs(MpcController(whole).solve(*args, ahead).commands - free).max() > 1e-3

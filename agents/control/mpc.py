@@ -76,6 +76,7 @@ class MpcParams:
     avoid_slots: int = 4  # sensed objects the controller keeps its distance from
     safety_margin_m: float = 0.3  # wanted surface-to-surface distance
     avoid_weight: float = 200.0  # penalty weight of the soft safety distance
+    avoid_horizon_s: float = 1.0  # the penalty covers the horizon's first periods up to this
 
 
 # One judged NLP solve (:func:`judged_solver`): CasADi's nlpsol inputs in their order (x0,
@@ -179,15 +180,19 @@ def _problem(p: MpcParams) -> tuple[dict, dict]:
     frames = frame_path(par[:3], par[NX], d, twists, p.period_s)
     objects = par[n_params(p) - NO * p.avoid_slots :]
     track, avoid = [], []  # residuals: the cost is the sum of their squares
+    # Objects are predicted at constant velocity, and an active penalty slows the SQP to
+    # linear convergence: far ahead both cost more than they tell (docs/obstacles.md).
+    avoid_steps = max(1, round(p.avoid_horizon_s / p.period_s))
     g = [xs[:, 0] - par[:NX]]
     for k in range(n):
         track += [q * xs[:3, k], r * us[:, k]]
         if p.reference == "slot":  # the command c_k against the slot's (v_s, ω_s)
             track.append(qv * (xs[3:, k + 1] - stages[k][[0, 2]]))
         g.append(xs[:, k + 1] - step(xs[:, k], us[:, k], stages[k]))
-        px, py = own_position(xs[:3, k + 1], frames[k + 1], d)
-        gaps = avoidance_gaps(px, py, k + 1, objects, p.period_s, p.avoid_slots)
-        avoid.append(np.sqrt(p.avoid_weight) * ca.fmax(gaps, 0))
+        if k < avoid_steps:
+            px, py = own_position(xs[:3, k + 1], frames[k + 1], d)
+            gaps = avoidance_gaps(px, py, k + 1, objects, p.period_s, p.avoid_slots)
+            avoid.append(np.sqrt(p.avoid_weight) * ca.fmax(gaps, 0))
     track.append(_terminal_residual(p, xs[:, n], twists[n - 1], qn))
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     track, avoid, g = ca.vertcat(*track), ca.vertcat(*avoid), ca.vertcat(*g)

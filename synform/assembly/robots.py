@@ -40,6 +40,7 @@ def mpc_params(scn: Scenario) -> MpcParams:
         avoid_slots=c.avoid_slots,
         safety_margin_m=c.safety_margin_m,
         avoid_weight=c.avoid_weight,
+        avoid_horizon_s=c.avoid_horizon_s,
     )
 
 

@@ -96,6 +96,7 @@ class ControllerCfg(_Strict):
     avoid_slots: Annotated[int, Field(ge=0, le=16)] = 4  # nearest sensed objects avoided
     safety_margin_m: NonNeg = 0.3  # wanted surface-to-surface distance to them
     avoid_weight: NonNeg = 200.0  # penalty weight of that soft safety distance
+    avoid_horizon_s: Positive = 1.0  # the penalty covers the horizon up to this far ahead
     k1: Finite = 1.0  # eq. 31 gains (io_linearization)
     k2: Finite = 1.0
 
