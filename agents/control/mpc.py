@@ -45,11 +45,11 @@ from synform.agents.control.avoidance import (
     own_position,
 )
 from synform.agents.control.convergence import TOL_STEP, Residuals, dual_tolerance, judged
+from synform.agents.control.nlp_options import solver_options, solver_plugin
 from synform.agents.tracking_error import error_rates, frame_error_rates, slot_velocity
 
 NX, NU = 5, 2  # states (e_x, e_y, e_θ, v, ω), controls
 N_OWN = NX + 1  # parameters x0 and the robot's heading θ_i
-QP_MAX_ITER = 50  # qrqp iterations per SQP step
 NP_PAPER = 5  # parameters after the own ones: v_j, ω_j, ρ_d, φ_d, d
 NP_STAGE = 3  # slot reference: after the own ones and d, (v_s, u_s, ω_s) for each period
 
@@ -197,7 +197,7 @@ def _problem(p: MpcParams) -> tuple[dict, dict]:
     w = ca.vertcat(ca.vec(xs), ca.vec(us))
     track, avoid, g = ca.vertcat(*track), ca.vertcat(*avoid), ca.vertcat(*g)
     nlp = {"x": w, "f": ca.sumsqr(track) + ca.sumsqr(avoid), "g": g, "p": par}
-    opts = _options(p)
+    opts = solver_options(p.solver, p.max_iter)
     if p.solver == "sqp":
         # The Hessian of the Lagrangian, except that the avoidance penalty's part is its
         # Gauss-Newton term (positive semidefinite): the exact one is indefinite wherever a
@@ -218,7 +218,7 @@ def nlp_solver(p: MpcParams) -> ca.Function:
     (robots with the same parameters share it: warm starts live in each controller)."""
     nlp, opts = _problem(p)
     name = "mpc" if p.reference == "paper" else f"mpc_{p.reference}"
-    return ca.nlpsol(name, _solver_plugin(p), nlp, opts)
+    return ca.nlpsol(name, solver_plugin(p.solver), nlp, opts)
 
 
 @functools.lru_cache(maxsize=8)
@@ -249,49 +249,6 @@ def terminal_weight(p: MpcParams) -> np.ndarray:
     a, b = terminal.linearized(step, v_r, w_r, p.d_m)
     qv = p.q_velocity if p.reference == "slot" else (0.0, 0.0)
     return terminal.dare(a, b, np.diag([*p.q, *qv]), np.diag(p.r))
-
-
-def _solver_plugin(p: MpcParams) -> str:
-    if p.solver == "sqp":
-        return "sqpmethod"
-    if p.solver == "ipopt":
-        return "ipopt"
-    raise ValueError(f"controller.solver: unknown solver {p.solver!r} (use 'sqp' or 'ipopt')")
-
-
-def _options(p: MpcParams) -> dict:
-    common = {"error_on_fail": False}
-    if p.solver == "sqp":
-        return {
-            **common,
-            "qpsol": "qrqp",
-            "qpsol_options": {
-                "print_iter": False,
-                "print_header": False,
-                "print_info": False,
-                "error_on_fail": False,
-                # A bound on the solve's time (the QPs are convex: see nlp_solver).
-                "max_iter": QP_MAX_ITER,
-            },
-            "print_header": False,
-            "print_iteration": False,
-            "print_status": False,
-            "print_time": False,
-            "max_iter": p.max_iter,
-            "tol_pr": 1e-7,
-            "tol_du": 1e-7,
-        }
-    return {
-        **common,
-        "print_time": False,
-        "ipopt": {
-            "print_level": 0,
-            "max_iter": 200,
-            "tol": 1e-8,
-            "warm_start_init_point": "yes",
-            "sb": "yes",
-        },
-    }
 
 
 class MpcController:
