@@ -79,19 +79,36 @@ def test_objects_out_of_reach_leave_the_plan_as_without_avoidance() -> None:
     np.testing.assert_allclose(_drive(p, far, 40), _drive(p, (), 40), atol=1e-9)
 
 
-def test_what_the_robot_is_sent_keeps_the_bounds_whatever_iterate_the_solver_returns() -> None:
-    """An iterate cut short by ``max_iter`` may break the linearised bounds; the commands
-    sent never do (here a stand-in solver returns velocities far out of bounds)."""
+def test_an_iterate_out_of_bounds_is_never_sent_it_is_judged_unconverged() -> None:
+    """A solver that returns velocities far out of bounds (here a stand-in whose residuals
+    say it did not converge): what the robot is sent is braking within the bounds, and it
+    is counted, not clamped."""
     p = MpcParams()
     n_w = 5 * (p.horizon + 1) + 2 * p.horizon
     wild = np.random.default_rng(3).normal(0.0, 10.0, n_w)
 
     def solver(inputs):  # an NlpSolve: (x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0)
-        return wild.copy(), inputs[6], inputs[7]
+        return wild.copy(), inputs[6], inputs[7], np.array([0.0, 0.0, 0.0])
 
     mpc = MpcController(p, compiled=(lambda: solver, "stand-in"))
     sol = mpc.solve((1.0, 0.5, 0.2), (1.9, -1.5), (1.0, 0.1), 1.0, 0.5)
+    assert sol.outcome == "brake"  # the residuals are fine, its bounds are not
+    assert mpc.counters["solver_unconverged"] == mpc.counters["solver_brakes"] == 1
     cmds = np.vstack([[1.9, -1.5], sol.commands])
     assert np.abs(cmds[:, 0]).max() <= p.v_max_mps and np.abs(cmds[:, 1]).max() <= p.w_max_radps
     acc = np.abs(np.diff(cmds, axis=0)) / p.period_s
     assert acc[:, 0].max() <= p.a_v_max_mps2 + 1e-9 and acc[:, 1].max() <= p.a_w_max_radps2 + 1e-9
+
+
+def test_the_penalty_covers_only_the_avoidance_horizon_of_a_long_prediction() -> None:
+    """N = 30 (3 s): an obstacle on the straight path that the robot reaches only after
+    2 s is beyond the 1 s avoidance horizon and leaves the plan as without it; with the
+    penalty over the whole prediction it bends the plan."""
+    p = MpcParams(horizon=30)
+    args = ((0.0, 0.0, 0.0), (1.0, 0.0), (1.0, 0.0), 1.0, 0.0, 0.0)
+    ahead = object_params((0.0, 0.0, 0.0), (Sensed(2.6, 0.0, 0.3),), 0.2, 0.3, p.avoid_slots)
+    free = MpcController(p).solve(*args).commands
+    near = MpcController(p).solve(*args, ahead).commands
+    np.testing.assert_allclose(near, free, atol=1e-9)
+    whole = MpcParams(horizon=30, avoid_horizon_s=3.0)
+    assert np.abs(MpcController(whole).solve(*args, ahead).commands - free).max() > 1e-3
