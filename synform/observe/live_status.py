@@ -10,6 +10,7 @@ from rich.table import Table
 
 from synform import wire
 from synform.messages import Telemetry
+from synform.observe.summary import solver_outcomes
 from synform.sim_world.validity import MAX_FRACTION, MIN_EVENTS, Bounds
 
 
@@ -94,7 +95,7 @@ class LiveStatus:
         t = Table(title=title)
         for col in (
             "robot", "alive", "step", "action", "status", "|e| m", "syn pts", "misses",
-            "solve ms", "pose rtt ms", "jitter ms", "overruns",
+            "solve ms", "unconv/fb/brake", "pose rtt ms", "jitter ms", "overruns",
         ):  # fmt: skip
             t.add_column(col, justify="left" if col in ("robot", "action", "status") else "right")
         with self._lock:
@@ -105,7 +106,7 @@ class LiveStatus:
             tel = last.get(rid)
             up = "yes" if f"agent/{rid}" in alive else "no"
             if tel is None:
-                t.add_row(rid, up, *["-"] * 10)
+                t.add_row(rid, up, *["-"] * 11)
                 continue
             err = math.hypot(tel.error[0], tel.error[1]) if tel.error else None
             t.add_row(
@@ -118,6 +119,7 @@ class LiveStatus:
                 str(tel.counters.get("syn_points", 0)),
                 str(tel.counters.get("miss", 0)),
                 _f(tel.solve_ms),
+                solver_outcomes(tel.counters),
                 _f(tel.pose_rtt_ms),
                 _f(tel.jitter_ms, "{:.3f}"),
                 str(tel.deadline_misses),

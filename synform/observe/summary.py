@@ -14,6 +14,13 @@ def _f(v: object, fmt: str = "{:.2f}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
+def solver_outcomes(counters: Mapping[str, int]) -> str:
+    """The MPC's unconverged instants, and how many of them fell back to the previous plan or
+    braked (docs/control.md, "Converged or safe"): ``unconverged/fallbacks/brakes``."""
+    keys = ("solver_unconverged", "solver_fallbacks", "solver_brakes")
+    return "/".join(str(counters.get(k, 0)) for k in keys)
+
+
 # (header, cell from the robot's metrics, left-aligned?)
 COLUMNS: tuple[tuple[str, Callable[[Mapping], str], bool], ...] = (
     ("leader", lambda m: m["leader"] or "-", True),
@@ -29,6 +36,7 @@ COLUMNS: tuple[tuple[str, Callable[[Mapping], str], bool], ...] = (
     ("syn pts", lambda m: str(m["syn_points"]), False),
     ("misses", lambda m: str(m["buffer_misses"]), False),
     ("solve p50/p99 ms", lambda m: f"{_f(m['solve_ms_p50'])}/{_f(m['solve_ms_p99'])}", False),
+    ("unconv/fb/brake", lambda m: solver_outcomes(m["counters"]), False),
 )
 
 
