@@ -70,7 +70,7 @@ class MpcParams:
     a_w_max_radps2: float = 5.0
     solver: str = "sqp"  # "sqp" (sqpmethod + qrqp) or "ipopt"
     max_iter: int = 3  # SQP iterations per solver call (real-time iteration)
-    iter_budget: int = 12  # SQP iterations per instant: unconverged calls continue up to it
+    iter_budget: int = 24  # SQP iterations per instant: unconverged calls continue up to it
     reference: str = "paper"  # "paper": eq. 5's pose (leader's heading); "slot": its own path
     q_velocity: tuple[float, float] = (0.0, 0.0)  # slot: weights on v - v_s, ω - ω_s
     avoid_slots: int = 4  # sensed objects the controller keeps its distance from

@@ -89,7 +89,7 @@ class ControllerCfg(_Strict):
     max_iter: Annotated[int, Field(ge=1, le=1000)] = 3  # SQP iterations per solver call
     # SQP iterations per instant: an unconverged call continues, max_iter at a time, up to
     # this many (docs/control.md, "Converged or safe")
-    iter_budget: Annotated[int, Field(ge=1, le=10000)] = 12
+    iter_budget: Annotated[int, Field(ge=1, le=10000)] = 24
     # docs/control.md: what the error is measured against, and the slot reference's terms.
     reference: Literal["paper", "slot"] = "paper"
     slot_blend_mps: Positive = 0.1  # below this forward speed the slot takes the leader's heading
