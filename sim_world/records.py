@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+import numpy as np
+
 from synform.messages import Telemetry
 
 
@@ -96,3 +98,22 @@ class WorldSamples:
     t_s: list[float] = field(default_factory=list)
     poses: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     formation_error_m: dict[str, list[float]] = field(default_factory=dict)  # followers only
+
+
+PLAN_FIELDS = ("t_true_s", "t_local_s", "seq", "k", "x", "y", "theta", "v", "w")
+
+
+@dataclass(frozen=True, slots=True)
+class PublishedPlan:
+    """One instant's published trajectory (``StateMsg.traj``: row ``k`` is the predicted
+    ``(x, y, θ, v, ω)`` ``k`` periods on) with the instant's true time, local time and seq:
+    the rows of ``plans/<robot>.csv``, in :data:`PLAN_FIELDS` order."""
+
+    t_true_s: float
+    t_local_s: float  # the message's stime_s
+    seq: int
+    traj: np.ndarray  # (n, 5): the message's own array (a message is never changed)
+
+    def rows(self) -> list[tuple[float | int, ...]]:
+        head = (self.t_true_s, self.t_local_s, self.seq)
+        return [(*head, k, *r) for k, r in enumerate(self.traj.tolist())]

@@ -46,3 +46,8 @@ def export(run_dir: Path, fmt: str, out: Path, force: bool) -> None:
         f"export: {summary.path} ({fmt}, {summary.total} messages on {topics} topics, "
         f"{took_s:.1f} s)"
     )
+    if not summary.plans:
+        console.print(
+            f"export: no /<robot>/plan topics: {run_dir} has no plans/ "
+            "(only `synform sim --out` writes them)"
+        )

@@ -81,6 +81,7 @@ def sim(
             duration_s=duration_s,
             progress=lambda t: bar.update(task, completed=t),
             plan=plan,
+            keep_plans=out_dir is not None,  # only a run folder stores them
         )
     metrics = result.metrics
     for rid, tb in result.plugin_tracebacks.items():  # each robot's first, once: it stopped
@@ -94,7 +95,7 @@ def sim(
     if json_path is not None:
         write_json(json_path, metrics)
     if out_dir is not None:
-        write_run(out_dir, scn, metrics, result.ticks, result.samples, result.events)
+        write_run(out_dir, scn, metrics, result.ticks, result.samples, result.events, result.plans)
         if result.plugin_tracebacks:
             (out_dir / "plugin_errors.log").write_text("".join(result.plugin_tracebacks.values()))
         console.print(f"run folder: {out_dir}")

@@ -5,6 +5,8 @@ RUN_DIR/scenario.json        the validated scenario, every default filled in
 RUN_DIR/ticks/<robot>.csv    one row per sampling instant (sim_world.records.TickRecord)
 RUN_DIR/world.csv            ground truth every period: t_s, <id>_x, <id>_y, <id>_theta,
                              <follower>_formation_error_m
+RUN_DIR/plans/<robot>.csv    sim only: every trajectory the robot published, one row per
+                             trajectory row (sim_world.records.PublishedPlan)
 RUN_DIR/events.jsonl         syn points, faults, process events (one JSON object a line)
 RUN_DIR/checkpoint.bin, .log the world's checkpoint while a run of ``synform world`` /
                              ``up`` goes on (``synform.observe.checkpoint_file``), gone at its end
@@ -19,7 +21,13 @@ from dataclasses import astuple
 from pathlib import Path
 
 from synform.scenario.schema import Scenario
-from synform.sim_world.records import TICK_FIELDS, TickRecord, WorldSamples
+from synform.sim_world.records import (
+    PLAN_FIELDS,
+    TICK_FIELDS,
+    PublishedPlan,
+    TickRecord,
+    WorldSamples,
+)
 
 CHECKPOINT = "checkpoint.bin"
 
@@ -44,7 +52,9 @@ def write_run(
     ticks: Mapping[str, Sequence[TickRecord]],
     samples: WorldSamples,
     events: Iterable[Mapping],
+    plans: Mapping[str, Sequence[PublishedPlan]] | None = None,
 ) -> None:
+    """Write the run folder; ``plans`` (the sim's, if kept) makes ``plans/``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "metrics.json", metrics)
     write_json(out_dir / "scenario.json", scenario.model_dump(mode="json"))
@@ -70,9 +80,21 @@ def write_run(
                 row.extend(repr(c) for c in samples.poses[r][k])
             row.extend(repr(samples.formation_error_m[f][k]) for f in followers)
             w.writerow(row)
+    if plans is not None:
+        _write_plans(out_dir / "plans", plans)
     with (out_dir / "events.jsonl").open("w") as fh:
         for ev in events:
             fh.write(json.dumps(ev) + "\n")
+
+
+def _write_plans(plans_dir: Path, plans: Mapping[str, Sequence[PublishedPlan]]) -> None:
+    plans_dir.mkdir(exist_ok=True)
+    for rid, published in plans.items():
+        with (plans_dir / f"{rid}.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(PLAN_FIELDS)
+            for p in published:
+                w.writerows([_cell(v) for v in row] for row in p.rows())
 
 
 def read_ticks(run_dir: Path, robot: str) -> list[dict[str, str]]:

@@ -53,6 +53,7 @@ def _qos(topic: Topic) -> Qos:
 class ExportSummary:
     path: Path  # the bag folder or the .mcap file
     counts: dict[str, int]  # messages per topic
+    plans: bool  # the run folder had plans/ (so the bag has /<robot>/plan)
 
     @property
     def total(self) -> int:
@@ -60,7 +61,7 @@ class ExportSummary:
 
 
 def _write_bag(run: RunData, bag_dir: Path) -> dict[str, int]:
-    topics = scenario_topics(run.scenario)
+    topics = scenario_topics(run.scenario, plans=run.plans is not None)
     counts: Counter[str] = Counter()
     store = rt.typestore()
     with Writer(bag_dir, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP) as bag:
@@ -92,7 +93,7 @@ def export_rosbag2(run_dir: Path, bag_dir: Path, force: bool = False) -> ExportS
     ``force``). Raises RunFolderError for a run folder it cannot read."""
     run = load_run(run_dir)  # a bad run folder fails before anything is removed
     _clear(bag_dir, force)
-    return ExportSummary(bag_dir, _write_bag(run, bag_dir))
+    return ExportSummary(bag_dir, _write_bag(run, bag_dir), run.plans is not None)
 
 
 def export_mcap(run_dir: Path, mcap_file: Path, force: bool = False) -> ExportSummary:
@@ -106,4 +107,4 @@ def export_mcap(run_dir: Path, mcap_file: Path, force: bool = False) -> ExportSu
         counts = _write_bag(run, bag_dir)
         (written,) = bag_dir.glob("*.mcap")
         written.replace(mcap_file)
-    return ExportSummary(mcap_file, counts)
+    return ExportSummary(mcap_file, counts, run.plans is not None)

@@ -5,11 +5,14 @@ messages and touches no file."""
 from __future__ import annotations
 
 import heapq
+import itertools
 import json
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from synform.observe.report.run_data import RunData
 from synform.ros2 import ros_types as rt
@@ -29,12 +32,13 @@ class Topic:
     latched: bool = False  # transient local: published once, kept for late joiners
 
 
-def robot_topics(robot: str, follower: bool) -> list[Topic]:
+def robot_topics(robot: str, follower: bool, plan: bool = False) -> list[Topic]:
     """The topics of one robot; ``formation_error_m`` only for a follower (the root has no
-    slot)."""
+    slot), ``plan`` only from a run folder that stores the published trajectories."""
     topics = [
         Topic(f"/{robot}/odom", rt.ODOMETRY),
         Topic(f"/{robot}/cmd_vel", rt.TWIST),
+        *([Topic(f"/{robot}/plan", rt.PATH)] if plan else []),
         Topic(f"/{robot}/formation_error", rt.VECTOR3_STAMPED),
         Topic(f"/{robot}/local_clock", rt.TIME_REFERENCE),
     ]
@@ -43,10 +47,11 @@ def robot_topics(robot: str, follower: bool) -> list[Topic]:
     return topics
 
 
-def scenario_topics(scn: Scenario) -> list[Topic]:
-    """Every topic an export of a run of ``scn`` has, in order."""
+def scenario_topics(scn: Scenario, plans: bool = False) -> list[Topic]:
+    """Every topic an export of a run of ``scn`` has, in order (``plans``: the run folder
+    has ``plans/``)."""
     followers = {f for _, f in scn.links}
-    topics = [t for r in scn.robots for t in robot_topics(r, r in followers)]
+    topics = [t for r in scn.robots for t in robot_topics(r, r in followers, plans)]
     return [
         *topics,
         Topic("/tf", rt.TF_MESSAGE),
@@ -79,6 +84,24 @@ def _tick_messages(run: RunData, robot: str) -> Iterator[tuple[int, str, Any]]:
         if _finite(n["t_local_s"][i]):
             local = ns_of(n["t_local_s"][i])
             yield t, f"/{robot}/local_clock", rt.time_reference(t, local, robot)
+
+
+def _plan_messages(run: RunData, robot: str) -> Iterator[tuple[int, str, Any]]:
+    """Per published trajectory (the consecutive rows of ``plans/<robot>.csv`` with one
+    instant's seq): a ``nav_msgs/Path`` stamped at the instant's true time ``t``, pose ``k``
+    at ``t + k·δ`` (as the live bridge stamps ``/<robot>/plan``)."""
+    assert run.plans is not None
+    p = run.plans[robot]
+    step = ns_of(run.scenario.period_s)
+    k = p["k"]
+    starts = [*np.flatnonzero(k == 0).tolist(), len(k)]  # checked: one run of k per instant
+    for a, b in itertools.pairwise(starts):
+        t = ns_of(p["t_true_s"][a])
+        rows = [
+            (t + int(k[i]) * step, float(p["x"][i]), float(p["y"][i]), float(p["theta"][i]))
+            for i in range(a, b)
+        ]
+        yield t, f"/{robot}/plan", rt.path(t, rows)
 
 
 # one colour per robot, cycled (Foxglove and RViz draw markers in their own colour)
@@ -147,11 +170,13 @@ def run_messages(run: RunData) -> Iterator[tuple[int, str, Any]]:
     order of :func:`scenario_topics`), stamped and logged in true time. Built as they are
     consumed (a merge of per-source streams, each already in that order), so a large
     fleet's run is never all in memory at once."""
-    order = {t.name: i for i, t in enumerate(scenario_topics(run.scenario))}
+    plans = run.plans is not None
+    order = {t.name: i for i, t in enumerate(scenario_topics(run.scenario, plans))}
     events = sorted(run.events, key=lambda ev: ev["t_s"])  # a world notes some late
     sources = [
         iter([(0, "/obstacles", _obstacles(run))]),
         *(_tick_messages(run, robot) for robot in run.scenario.robots),
+        *(_plan_messages(run, robot) for robot in run.scenario.robots if plans),
         _world_messages(run),
         ((ns_of(ev["t_s"]), "/events", rt.string(json.dumps(ev, separators=(",", ":"))))
          for ev in events),

@@ -37,7 +37,7 @@ from synform.sim.events import DELIVER, FAULT, SAMPLE, TICK, EventQueue
 from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
 from synform.sim_world.invariants import InstantRecord
 from synform.sim_world.metrics import run_metrics
-from synform.sim_world.records import TickRecord, WorldSamples, tick_record
+from synform.sim_world.records import PublishedPlan, TickRecord, WorldSamples, tick_record
 from synform.sim_world.recovery import fault_report
 from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.sensing import sense
@@ -62,6 +62,8 @@ class SimResult:
     garbage_accepted: int = 0  # flood payloads a decoder took (the invariants want 0)
     # robot -> the first traceback of a plugin that raised in it (its safe stop)
     plugin_tracebacks: dict[str, str] = field(default_factory=dict)
+    # robot -> every trajectory it published (``keep_plans`` only; the run folder's plans/)
+    plans: dict[str, list[PublishedPlan]] | None = None
 
     @property
     def metrics(self) -> dict:
@@ -145,6 +147,7 @@ class _Sim:
         duration_s: float,
         plan: ChaosPlan | None,
         trace: list[InstantRecord] | None,
+        keep_plans: bool = False,
     ) -> None:
         self.scn, self.seed, self.plan, self.trace = scn, seed, plan, trace
         self.period = scn.period_s
@@ -159,6 +162,9 @@ class _Sim:
         self.incarnations: dict[tuple[str, int], _Robot] = {}  # (robot, epoch) -> it
         self.seq_max: dict[tuple[str, int], int] = {}  # (robot, epoch) -> newest seq sent
         self.ticks: dict[str, list[TickRecord]] = {rid: [] for rid in order}
+        self.plans: dict[str, list[PublishedPlan]] | None = (
+            {rid: [] for rid in order} if keep_plans else None
+        )
         self.samples = new_samples(self.spec)
         self.events: list[dict] = []
         self.chaos: list[dict] | None = [] if plan is not None else None
@@ -238,6 +244,9 @@ class _Sim:
             self.ticks[rid].append(row)
         if it.message is not None:
             self.seq_max[(rid, rb.epoch)] = step
+            if self.plans is not None:
+                m = it.message
+                self.plans[rid].append(PublishedPlan(t, m.stime_s, m.seq, m.traj))
             if self.emulator_up:
                 self._transmit(t, rid, wire.encode_state(it.message))
         if rb.loop.clock_faults_pending:  # as the agent process: at the end of the instant
@@ -473,6 +482,7 @@ class _Sim:
         return SimResult(
             self.scn, spec, self.seed, duration_s, self.ticks, self.samples, counters, events,
             link_stats, self.chaos, self.world_drops, self.garbage_accepted, tracebacks,
+            self.plans,
         )  # fmt: skip
 
 
@@ -490,13 +500,15 @@ def simulate(
     plan: ChaosPlan | None = None,
     trace: list[InstantRecord] | None = None,
     stop: Callable[[WorldSamples], bool] | None = None,
+    keep_plans: bool = False,
 ) -> SimResult:
     """Run ``scn`` for ``duration_s`` of virtual time; ``progress`` gets the true time.
 
     ``plan``: the chaos plan to inject (checked against ``scn``); ``trace``: a list that gets
     every agent instant's :class:`InstantRecord` (for the invariants); ``stop``: asked after
-    every ground-truth sample whether the run may end there."""
+    every ground-truth sample whether the run may end there; ``keep_plans``: keep every
+    trajectory each robot publishes (``SimResult.plans``, for a run folder's ``plans/``)."""
     seed = scn.seed if seed is None else seed
     duration_s = scn.duration_s if duration_s is None else duration_s
-    sim = _Sim(scn, seed, duration_s, plan, trace)
+    sim = _Sim(scn, seed, duration_s, plan, trace, keep_plans)
     return sim.result(sim.run(progress, stop))

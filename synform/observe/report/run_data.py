@@ -17,7 +17,7 @@ import numpy as np
 from synform.scenario.fields import ScenarioError
 from synform.scenario.loading import scenario_from_dict
 from synform.scenario.schema import Scenario
-from synform.sim_world.records import MEASURED_FIELDS, TICK_FIELDS
+from synform.sim_world.records import MEASURED_FIELDS, PLAN_FIELDS, TICK_FIELDS
 
 TEXT_FIELDS = ("robot", "action", "status")
 BOOL_FIELDS = ("syn_point",)
@@ -52,6 +52,8 @@ class RunData:
     poses: dict[str, np.ndarray]  # (n, 3): x, y, theta on the world grid
     formation_error_m: dict[str, np.ndarray]  # followers only
     events: list[dict]
+    # robot -> plans/<robot>.csv's columns (PLAN_FIELDS); None: the folder has no plans/
+    plans: dict[str, dict[str, np.ndarray]] | None = None
 
     @property
     def followers(self) -> list[str]:
@@ -139,6 +141,37 @@ def _events(path: Path) -> list[dict]:
     return out
 
 
+def _plan_row_problem(cols: dict[str, np.ndarray]) -> int | None:
+    """The first row that is not ``k = 0`` (a new plan) nor the next row of the plan above
+    it (``k`` + 1, same ``t_true_s`` and ``seq``); None if every row is one of those."""
+    k, t, seq = cols["k"], cols["t_true_s"], cols["seq"]
+    ok = k == 0
+    ok[1:] |= (k[1:] == k[:-1] + 1) & (t[1:] == t[:-1]) & (seq[1:] == seq[:-1])
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if bad.size else None
+
+
+def _plans(run_dir: Path, robots: list[str]) -> dict[str, dict[str, np.ndarray]] | None:
+    """``plans/<robot>.csv`` of every robot, or None for a folder without ``plans/`` (the
+    distributed shell's, or an older one): every cell a finite number, each instant's
+    rows ``k`` = 0, 1, 2, ... with one ``t_true_s`` and one ``seq``."""
+    plans_dir = run_dir / "plans"
+    if not plans_dir.is_dir():
+        return None
+    out = {}
+    for rid in robots:
+        path = plans_dir / f"{rid}.csv"
+        cols = _columns(path, _csv(path, PLAN_FIELDS, allow_empty=True), PLAN_FIELDS)
+        for c, col in cols.items():
+            if not np.all(np.isfinite(col)):
+                raise RunFolderError(f"{path}: column {c!r} must be a finite number on every row")
+        bad = _plan_row_problem(cols)
+        if bad is not None:
+            raise RunFolderError(f"{path} line {bad + 2}: column 'k' does not continue its plan")
+        out[rid] = cols
+    return out
+
+
 def load_run(run_dir: Path) -> RunData:
     """Read and check everything ``synform report`` draws."""
     if not run_dir.is_dir():
@@ -174,4 +207,5 @@ def load_run(run_dir: Path) -> RunData:
         },
         formation_error_m={f: world[f"{f}_formation_error_m"] for f in followers},
         events=_events(run_dir / "events.jsonl"),
+        plans=_plans(run_dir, list(scn.robots)),
     )
