@@ -38,9 +38,9 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     # 10 s of §4.3 (seed 1): five robots, syn points for f1 and f3, so /events is not empty
     ob = ", ".join(f"{k} = {v}" for k, v in OBSTACLE.items())
     scn = load_scenario(resolve_scenario("paper_4_3"), [f"obstacles=[{{{ob}}}]"])
-    res = simulate(scn, duration_s=10.0)
+    res = simulate(scn, duration_s=10.0, keep_plans=True)
     out = tmp_path_factory.mktemp("p43") / "run"
-    write_run(out, scn, res.metrics, res.ticks, res.samples, res.events)
+    write_run(out, scn, res.metrics, res.ticks, res.samples, res.events, res.plans)
     return out
 
 
@@ -85,12 +85,26 @@ def _followers(run_dir: Path) -> list[str]:
     return [r for r, cfg in robots.items() if cfg["leader"] is not None]
 
 
+def _plans(run_dir: Path, robot: str) -> list[list[dict[str, str]]]:
+    """``plans/<robot>.csv`` as one list of rows per published trajectory (``k`` = 0 opens
+    one); empty for a folder without ``plans/``."""
+    path = run_dir / "plans" / f"{robot}.csv"
+    plans: list[list[dict[str, str]]] = []
+    for row in _rows(path) if path.exists() else []:
+        if row["k"] == "0":
+            plans.append([])
+        plans[-1].append(row)
+    return plans
+
+
 def _expected_counts(run_dir: Path) -> dict[str, int]:
     counts: dict[str, int] = {}
     world = _rows(run_dir / "world.csv")
     for r in _robots(run_dir):
         ticks = _rows(run_dir / "ticks" / f"{r}.csv")
         counts[f"/{r}/odom"] = counts[f"/{r}/cmd_vel"] = len(ticks)
+        if (run_dir / "plans").is_dir():
+            counts[f"/{r}/plan"] = len(_plans(run_dir, r))
         counts[f"/{r}/local_clock"] = len(ticks)
         counts[f"/{r}/formation_error"] = sum(1 for t in ticks if t["e_x"] != "")
     for f in _followers(run_dir):
@@ -170,6 +184,17 @@ def _check_bag(run_dir: Path, messages: Iterator[tuple[str, str, int, Any]]) -> 
             assert m.header.frame_id == f"{r}/base_link"
             v = m.vector
             assert (v.x, v.y, v.z) == tuple(float(row[c]) for c in ("e_x", "e_y", "e_theta"))
+        period_ns = _ns(json.loads((run_dir / "scenario.json").read_text())["period_s"])
+        for plan, (typ, log_ns, m) in zip(_plans(run_dir, r), by_topic[f"/{r}/plan"], strict=True):
+            assert typ == "nav_msgs/msg/Path" and m.header.frame_id == "world"
+            assert log_ns == _stamp_ns(m.header.stamp) == _ns(plan[0]["t_true_s"])
+            assert len(m.poses) == len(plan)
+            for k, (row, ps) in enumerate(zip(plan, m.poses, strict=True)):
+                assert row["k"] == str(k) and ps.header.frame_id == "world"
+                assert _stamp_ns(ps.header.stamp) == log_ns + k * period_ns
+                p = ps.pose
+                assert (p.position.x, p.position.y) == (float(row["x"]), float(row["y"]))
+                _quat_matches(p.orientation, row["theta"])
 
     world = _rows(run_dir / "world.csv")
     robots = _robots(run_dir)
@@ -213,7 +238,23 @@ def _check_bag(run_dir: Path, messages: Iterator[tuple[str, str, int, Any]]) -> 
 
 
 def test_rosbags_reads_the_bag_back_message_for_message(run_dir: Path, bag_dir: Path) -> None:
+    assert all(len(_plans(run_dir, r)) > 50 for r in _robots(run_dir))  # 10 s at δ = 0.1 s
     _check_bag(run_dir, _via_rosbags(bag_dir))
+
+
+def test_a_run_folder_without_plans_exports_the_rest_and_says_so(
+    run_dir: Path, tmp_path: Path
+) -> None:
+    bare = tmp_path / "run"  # as `up` writes it: no plans/
+    shutil.copytree(run_dir, bare, ignore=shutil.ignore_patterns("plans"))
+    res = _export(str(bare), "--format", "mcap", "--out", str(tmp_path / "run.mcap"))
+    assert res.exit_code == 0, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 2 and lines[1] == (
+        f"export: no /<robot>/plan topics: {bare} has no plans/ "
+        "(only `synform sim --out` writes them)"
+    ), res.output
+    _check_bag(bare, _via_mcap(tmp_path / "run.mcap"))  # every other topic, counts exact
 
 
 def test_mcap_ros2_decodes_the_bag_from_its_own_schemas(run_dir: Path, bag_dir: Path) -> None:
