@@ -57,6 +57,10 @@ def test_sim_writes_the_metrics_contract_and_a_run_folder(tmp_path: Path) -> Non
     header = (out / "ticks" / "f1.csv").read_text().splitlines()[0]
     assert header.startswith("robot,step,t_true_s,t_local_s,x,y,theta")
     assert len((out / "world.csv").read_text().splitlines()) == 8 * 10 + 2
+    plans = (out / "plans" / "f1.csv").read_text().splitlines()
+    assert plans[0] == "t_true_s,t_local_s,seq,k,x,y,theta,v,w"
+    ticks = len((out / "ticks" / "f1.csv").read_text().splitlines()) - 1
+    assert sum(1 for line in plans[1:] if line.split(",")[3] == "0") == ticks  # one per tick
     assert "f1" in res.stdout and "settle" in res.stdout
 
 
