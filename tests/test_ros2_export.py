@@ -365,7 +365,8 @@ def test_the_foxglove_layout_shows_topics_an_export_of_default_has() -> None:
     for panel in panels.values():
         shown |= {p["value"].split(".")[0] for p in panel.get("paths", [])}
         shown |= {panel["topicPath"]} if "topicPath" in panel else set()
-    exported = {t.name for t in scenario_topics(load_scenario(resolve_scenario("default"), []))}
+    default = load_scenario(resolve_scenario("default"), [])
+    exported = {t.name for t in scenario_topics(default, plans=True)}  # `sim --out` has plans/
     assert shown <= exported and len(shown) >= 20, shown - exported
     placed = json.dumps(layout["layout"])
     assert all(f'"{panel_id}"' in placed for panel_id in panels)  # every panel is on screen
