@@ -44,10 +44,12 @@ def export(run_dir: Path, fmt: str, out: Path, force: bool) -> None:
     topics = sum(1 for n in summary.counts.values() if n)
     console.print(
         f"export: {summary.path} ({fmt}, {summary.total} messages on {topics} topics, "
-        f"{took_s:.1f} s)"
+        f"{took_s:.1f} s)",
+        soft_wrap=True,  # one line each, however long the paths: scripts read them
     )
     if not summary.plans:
         console.print(
             f"export: no /<robot>/plan topics: {run_dir} has no plans/ "
-            "(only `synform sim --out` writes them)"
+            "(only `synform sim --out` writes them)",
+            soft_wrap=True,
         )
