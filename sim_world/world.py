@@ -7,12 +7,15 @@ A robot with world models (``RobotWorld``, not ideal) moves by its model instead
 exact arc: a command reaches its motors ``motors.delay_s`` later, perturbed by slip, and
 its model (``WorldModel.step``) integrates the lag and the disturbances; the pose it
 receives is :meth:`World.measure`'s (``pose_noise``). An ideal robot takes the exact path
-it always took, so scenarios without models keep their numbers.
+it always took, so scenarios without models keep their numbers. A model that raises (a
+user's, ``world.model = "pkg.mod:Class"``) stops its robot where it was, for the rest of
+the run; :meth:`World.model_failures` tells the shells, which count and log it.
 """
 
 from __future__ import annotations
 
 import math
+import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,7 +26,7 @@ from synform.sim_world.pose_noise import PoseNoise
 from synform.sim_world.slip import slipped
 from synform.sim_world.streams import NOISE, SLIP, rng_from_state, rng_state, robot_rng
 from synform.sim_world.unicycle import step_pose
-from synform.sim_world.world_models import Motion, RobotWorld, WorldModel
+from synform.sim_world.world_models import Motion, RobotWorld, Stopped, WorldModel
 
 Pose = tuple[float, float, float]
 
@@ -46,6 +49,19 @@ class _Models:
     model: WorldModel
     noise: PoseNoise | None
     slip_rng: np.random.Generator | None
+    failure: str | None = None  # the traceback of the model's failure: it is Stopped since
+
+    def step(self, s: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
+        """The model's step; if it raises or returns anything but five finite floats, the
+        robot is stopped where it was (``Stopped``) and the failure kept, once."""
+        try:
+            out = tuple(float(c) for c in self.model.step(s, command, t_s, dt_s))
+            if len(out) != 5 or not all(math.isfinite(c) for c in out):
+                raise ValueError(f"step returned {out!r}, not five finite floats")
+        except Exception:  # whatever a user's model raises: that robot stops, the run goes on
+            self.failure, self.model = traceback.format_exc(), Stopped()
+            return self.model.step(s, command, t_s, dt_s)
+        return out  # type: ignore[return-value]
 
 
 def braked(command: tuple[float, float], dv: float, dw: float) -> tuple[float, float]:
@@ -82,15 +98,15 @@ class World:
 
     def _motion(self, rid: str, t_s: float) -> tuple[Motion, tuple[float, float], int]:
         """A modelled robot's state at ``t_s``, the motors' target then and how many of its
-        pending commands have reached them (nothing changes)."""
+        pending commands have reached them (nothing changes, unless the model fails)."""
         b, m = self._bodies[rid], self._models[rid]
         s: Motion = (*b.pose, *b.vel)
         t, target, done = b.t_s, b.target, 0
         for t_eff, nxt in b.pending:
             if t_eff > t_s:
                 break
-            s, t, target, done = m.model.step(s, target, t, t_eff - t), t_eff, nxt, done + 1
-        return m.model.step(s, target, t, t_s - t), target, done
+            s, t, target, done = m.step(s, target, t, t_eff - t), t_eff, nxt, done + 1
+        return m.step(s, target, t, t_s - t), target, done
 
     def pose_at(self, rid: str, t_s: float) -> Pose:
         """True pose at ``t_s`` (not before the last command change)."""
@@ -121,6 +137,10 @@ class World:
         m = self._models.get(rid)
         last = None if m is None or m.noise is None else m.noise.last
         return None if last is None or last[0] < since_s else last[1]
+
+    def model_failures(self) -> dict[str, str]:
+        """Robot -> the traceback of its world model's run-time failure (it is stopped)."""
+        return {rid: m.failure for rid, m in self._models.items() if m.failure is not None}
 
     def command(self, rid: str) -> tuple[float, float]:
         return self._bodies[rid].command

@@ -4,16 +4,18 @@ model implements.
 
 A :class:`WorldModel` steps the true state ``(x, y, θ, v, ω)`` (pose and the velocity the
 robot really moves with) under the velocity its motors are asked for, over ``dt_s`` from
-true time ``t_s``. The built-in :class:`Unicycle` is eq. 3 with :mod:`motors` (lag) and
-:mod:`disturbances`; the world applies the delay, saturation and slip to a command
-before the model sees it, and :mod:`pose_noise` makes the measurement.
+true time ``t_s``; a user's model (``world.model = "pkg.mod:Class"``) is built as
+``Class(world: RobotWorld, **model_params)``. The built-in :class:`Unicycle` is eq. 3
+with :mod:`motors` (lag) and :mod:`disturbances`; the world applies the delay, saturation
+and slip to a command before the model sees it, and :mod:`pose_noise` makes the
+measurement.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Protocol
 
 from synform.sim_world.disturbances import Disturbance, drift, edges
@@ -23,6 +25,7 @@ from synform.sim_world.slip import SlipParams
 from synform.sim_world.unicycle import step_pose
 
 Motion = tuple[float, float, float, float, float]  # x, y, θ, v, ω (actuated)
+WORLD_MODEL_MEMBERS = ("step",)  # what a WorldModel must have (the plugin loader checks it)
 MAX_SUBSTEP_S = 0.005  # integration step under a lag or a disturbance
 
 
@@ -43,12 +46,15 @@ class RobotWorld:
     motors: MotorParams | None = None
     slip: SlipParams | None = None
     disturbances: tuple[Disturbance, ...] = ()
+    # A user's model (``model`` names it): called with these parameters, it builds the
+    # WorldModel; None: the built-in unicycle.
+    factory: Callable[[RobotWorld], WorldModel] | None = field(default=None, compare=False)
 
     @property
     def ideal(self) -> bool:
         """Nothing but eq. 3: the world takes its exact path (numbers as without models)."""
         return (
-            self.model == "unicycle"
+            self.factory is None
             and self.pose_noise is None
             and self.motors is None
             and self.slip is None
@@ -56,9 +62,17 @@ class RobotWorld:
         )
 
     def build(self) -> WorldModel:
-        """The motion model (only the built-in ``unicycle`` so far; the scenario refuses
-        any other name)."""
+        """The motion model: the user's (``factory(self)``), or the built-in unicycle."""
+        if self.factory is not None:
+            return self.factory(self)
         return Unicycle(self.motors or MotorParams(), self.disturbances)
+
+
+class Stopped:
+    """A robot whose model failed at run time: it stays where the model last put it."""
+
+    def step(self, state: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
+        return (*state[:3], 0.0, 0.0)
 
 
 class Unicycle:

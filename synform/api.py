@@ -10,6 +10,10 @@ plugin written against it bumps the major part of :data:`API_VERSION` (docs/plug
   ``tick(step, local_time_s, inbox) -> LeaderEstimate``, ``reset()``, ``counters`` and
   ``epoch``; subclass :class:`LeaderSource` and implement ``_tick`` and ``reset`` to get
   the epoch handling and the counters.
+* A **world model** (a robot's true motion) is built as
+  ``factory(world: RobotWorld, **model_params)`` and has ``step(state: Motion, command,
+  t_s, dt_s) -> Motion``; wrap :class:`Unicycle` to keep the motors' lag and the
+  disturbances. Named ``world.model`` / ``robots.<id>.world.model`` (``synform.world_models``).
 * A scenario names them ``robots.<id>.controller = "module:attr"`` (or an entry point of
   ``synform.controllers``), ``robots.<id>.delay_mode = "module:attr"`` (``synform.estimators``).
 * :func:`simulate` runs a scenario in virtual time and returns its metrics.
@@ -39,10 +43,13 @@ from synform.scenario.loading import load_scenario, resolve_scenario, scenario_f
 from synform.scenario.overrides import apply_overrides
 from synform.scenario.plugins import CONTROLLERS, ESTIMATORS, WORLD_MODELS, Kind, Plugin, resolve
 from synform.sim.simulator import simulate as _simulate
+from synform.sim_world.disturbances import Disturbance
+from synform.sim_world.motors import MotorParams
+from synform.sim_world.world_models import Motion, RobotWorld, Unicycle, WorldModel
 
 log = logging.getLogger("synform.api")
 
-API_VERSION = "1.0.0"  # semver: a plugin-breaking change is a major bump
+API_VERSION = "1.1.0"  # semver: a plugin-breaking change is a major bump
 
 __all__ = [
     "API_VERSION",
@@ -55,16 +62,22 @@ __all__ = [
     "Controller",
     "ControllerSetup",
     "DelayParams",
+    "Disturbance",
     "Kind",
     "LeaderEstimate",
     "LeaderEstimator",
     "LeaderSource",
+    "Motion",
+    "MotorParams",
     "Plugin",
     "Received",
+    "RobotWorld",
     "ScenarioError",
     "Sensed",
     "StateMsg",
     "Status",
+    "Unicycle",
+    "WorldModel",
     "resolve",
     "simulate",
 ]
@@ -93,4 +106,6 @@ def simulate(
     result = _simulate(scn, seed=seed, duration_s=duration_s)
     for rid, tb in result.plugin_tracebacks.items():
         log.error("%s: a plugin raised; safe stop (plugin_errors)\n%s", rid, tb)
+    for rid, tb in result.world_model_tracebacks.items():
+        log.error("%s: its world model raised; stopped (world_model_errors)\n%s", rid, tb)
     return result.metrics

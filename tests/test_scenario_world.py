@@ -53,7 +53,7 @@ HORIZON = "s is longer than the controller's horizon (1 s)"
             "robots.f3.world={motors={delay_s=2.0}}",
             f"robots.f3.world.motors.delay_s: 2.0 {HORIZON}",
         ),
-        ('world.model="pkg.mod:Class"', "world.model: 'pkg.mod:Class' is not a world model here"),
+        ('world.model="pkg.mod:Class"', "world.model: 'pkg.mod:Class': module 'pkg.mod' does not"),
         ("world.slip={sigma_v_frac=2.0}", "world.slip.sigma_v_frac: Input should be less than"),
         ("world.disturbances=[{vx_mps=1, from_s=3, to_s=1}]", "world.disturbances.0.to_s: to_s"),
         ("world.pose_noise={sigma=0.1}", "world.pose_noise.sigma: Extra inputs are not permitted"),
@@ -72,4 +72,4 @@ def test_the_cli_exits_2_on_a_bad_world() -> None:
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert out.returncode == 2
-    assert "world.model: 'mine' is not a world model here" in out.stderr
+    assert "world.model: unknown world model 'mine' (built-in: unicycle;" in out.stderr

@@ -84,9 +84,8 @@ def _bound(scn: Scenario, field: str, params: dict) -> functools.partial | None:
     return None if plugin is None else functools.partial(plugin.factory, **params)
 
 
-def check_plugins(scn: Scenario) -> None:
-    """Build every robot's plugins once, so that params a plugin rejects, or an object
-    that does not satisfy its protocol, are a one-line scenario error before a run starts."""
+def check_agent_plugins(scn: Scenario) -> None:
+    """Build every robot's controller and estimator plugins once (``check_plugins``)."""
     for rid in scn.robots:
         spec = None
         for key, kind, make in (
@@ -102,13 +101,17 @@ def check_plugins(scn: Scenario) -> None:
                 built = make(spec)
             except Exception as exc:  # whatever a user's constructor raises
                 raise ScenarioError(
-                    f"robots.{rid}.{params}: {plugin.name} rejected them "
-                    f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                    f"robots.{rid}.{params}: {plugin.name} rejected them ({plugins.why(exc)})"
                 ) from None
-            try:
-                plugins.check_instance(built, plugin, kind)
-            except ValueError as exc:
-                raise ScenarioError(str(exc)) from None
+            check_built(built, plugin, kind)
+
+
+def check_built(built: object, plugin: plugins.Plugin, kind: plugins.Kind) -> None:
+    """What ``plugin``'s factory built satisfies ``kind``'s protocol, or a ScenarioError."""
+    try:
+        plugins.check_instance(built, plugin, kind)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def prebuild_solver(scn: Scenario) -> str | None:

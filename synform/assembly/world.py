@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 from pydantic import BaseModel
 
-from synform.assembly.robots import initial_pose
+from synform.assembly.robots import check_agent_plugins, check_built, initial_pose
+from synform.scenario import plugins
 from synform.scenario.fault_commands import fault_window_events
+from synform.scenario.fields import ScenarioError
 from synform.scenario.schema import Scenario
 from synform.sim_world.disturbances import Disturbance
 from synform.sim_world.footprints import Obstacle
@@ -15,6 +18,7 @@ from synform.sim_world.motors import MotorParams
 from synform.sim_world.pose_noise import PoseNoiseParams
 from synform.sim_world.run_spec import RobotSpec, RunSpec
 from synform.sim_world.slip import SlipParams
+from synform.sim_world.world import World
 from synform.sim_world.world_models import RobotWorld
 
 
@@ -27,8 +31,13 @@ def robot_world(scn: Scenario, rid: str) -> RobotWorld | None:
     cfg = scn.robot_world(rid)
     if cfg is None:
         return None
+    field = scn.world_model_field(rid)
+    plugin = None if field is None else scn.plugins.get(field)
     world = RobotWorld(
         model=cfg.model or "unicycle",
+        factory=None
+        if plugin is None
+        else functools.partial(plugin.factory, **(cfg.model_params or {})),
         pose_noise=_params(PoseNoiseParams, cfg.pose_noise),
         motors=_params(MotorParams, cfg.motors),
         slip=_params(SlipParams, cfg.slip),
@@ -83,3 +92,34 @@ def run_spec(scn: Scenario, duration_s: float | None = None, seed: int | None = 
         obstacles=tuple(Obstacle(o.x_m, o.y_m, o.radius_m) for o in scn.obstacles),
         seed=scn.seed if seed is None else seed,
     )
+
+
+def check_plugins(scn: Scenario) -> None:
+    """Build every robot's plugins once, so that params a plugin rejects, or an object
+    that does not satisfy its protocol, are a one-line scenario error before a run starts."""
+    check_agent_plugins(scn)
+    for rid in scn.robots:
+        field = scn.world_model_field(rid)
+        plugin = None if field is None else scn.plugins.get(field)
+        world = robot_world(scn, rid)
+        if plugin is None or world is None:
+            continue
+        try:
+            built = world.build()  # as both shells build it
+        except Exception as exc:  # whatever a user's constructor raises
+            raise ScenarioError(
+                f"{field}_params: {plugin.name} rejected them ({plugins.why(exc)})"
+            ) from None
+        check_built(built, plugin, plugins.WORLD_MODELS)
+
+
+def add_world_model_errors(
+    scn: Scenario, world: World, counters: dict[str, dict[str, int]]
+) -> None:
+    """``world_model_errors`` into the counters of each robot whose world model is a plugin
+    (1 if it failed and its robot stopped; the key is absent for the built-in model)."""
+    failed = world.model_failures()
+    for rid in scn.robots:
+        field = scn.world_model_field(rid)
+        if field is not None and field in scn.plugins:
+            counters.setdefault(rid, {})["world_model_errors"] = int(rid in failed)

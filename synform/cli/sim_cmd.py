@@ -85,6 +85,10 @@ def sim(
     metrics = result.metrics
     for rid, tb in result.plugin_tracebacks.items():  # each robot's first, once: it stopped
         err_console.print(f"{rid}: a plugin raised; safe stop (plugin_errors)\n{tb}", markup=False)
+    for rid, tb in result.world_model_tracebacks.items():
+        err_console.print(
+            f"{rid}: its world model raised; stopped (world_model_errors)\n{tb}", markup=False
+        )
     console.print(summary_table(metrics))
     links = links_table(metrics["links"])
     if links is not None:
@@ -97,6 +101,10 @@ def sim(
         write_run(out_dir, scn, metrics, result.ticks, result.samples, result.events)
         if result.plugin_tracebacks:
             (out_dir / "plugin_errors.log").write_text("".join(result.plugin_tracebacks.values()))
+        if result.world_model_tracebacks:
+            (out_dir / "world_model_errors.log").write_text(
+                "".join(result.world_model_tracebacks.values())
+            )
         console.print(f"run folder: {out_dir}")
     if record_path is not None:
         from synform.observe.recording import (

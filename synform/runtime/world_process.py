@@ -124,6 +124,7 @@ class WorldProcess:
         self._awaited = set(awaited)
         self._all_alive = threading.Event()
         self._held: dict[str, HeldQuery] = {}  # pose queries before T = 0, per robot
+        self._model_failed: set[str] = set()  # robots whose world model failure is logged
         self.chaos_events: dict[tuple[int, str], dict] = {}  # (index, phase) -> event
         # The last stats of each emulator shard, and each one's first after T = 0
         # (pid, true time, cpu_s): a restarted shard starts counting its CPU again.
@@ -381,6 +382,7 @@ class WorldProcess:
                 else:
                     poses = {rid: self.gt.pose(rid, t) for rid in self.scn.robots}
                 ended = self.gt.ended
+                failed = self.gt.world.model_failures()
                 held = [(q, start[rid]) for rid, q in self._held.items()]
                 self._held.clear()
             for query, reply in held:  # the agents that asked before T = 0 start now
@@ -388,6 +390,10 @@ class WorldProcess:
             for rid in silent:
                 limit = self.dog.period_s * SILENT_PERIODS
                 log.warning("robot %s: alive but no command for %.2f s (silent agent)", rid, limit)
+            for rid in failed.keys() - self._model_failed:  # once each: the robot stays stopped
+                self._model_failed.add(rid)
+                log.error("robot %s: its world model raised; stopped where it was "
+                          "(world_model_errors)\n%s", rid, failed[rid])  # fmt: skip
             for key, payload in start.values():  # it starts the waiting agents: never dropped
                 self.bus.put(key, payload)
             for rid, pose in poses.items():
@@ -498,6 +504,8 @@ class WorldProcess:
         """The metrics JSON of ``docs/metrics.md`` (shell "up"), plus ``processes`` (name ->
         pid) and ``runtime`` (per process: CPU, RSS, loop timing; see docs/protocol.md)."""
         scn = self.scn
+        counters = {rid: dict(c) for rid, c in rec.counters.items()}
+        assembly.add_world_model_errors(scn, self.gt.world, counters)
         m = run_metrics(
             self.gt.spec,
             "up",
@@ -505,7 +513,7 @@ class WorldProcess:
             self.gt.duration_s,
             rec.ticks,
             rec.samples,
-            rec.counters,
+            counters,
             rec.deadline_misses,
         )
         m["plugins"] = [p.report() for p in scn.plugins.values()]

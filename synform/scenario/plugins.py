@@ -26,6 +26,7 @@ from synform.agents.plugin_contract import (
     ESTIMATOR_METHODS,
     missing_members,
 )
+from synform.sim_world.world_models import WORLD_MODEL_MEMBERS
 
 
 @dataclass(frozen=True)
@@ -40,7 +41,7 @@ class Kind:
 
 CONTROLLERS = Kind("controller", "synform.controllers", CONTROLLER_MEMBERS, CONTROLLER_MEMBERS)
 ESTIMATORS = Kind("leader estimator", "synform.estimators", ESTIMATOR_METHODS, ESTIMATOR_MEMBERS)
-WORLD_MODELS = Kind("world model", "synform.world_models", (), ())
+WORLD_MODELS = Kind("world model", "synform.world_models", WORLD_MODEL_MEMBERS, WORLD_MODEL_MEMBERS)
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ def resolve(name: str, kind: Kind, field: str, builtins: Sequence[str] = ()) -> 
             module = importlib.import_module(mod_name)
         except Exception as exc:  # whatever a user's module raises while importing
             raise ValueError(
-                f"{field}: {name!r}: module {mod_name!r} does not import ({_why(exc)})"
+                f"{field}: {name!r}: module {mod_name!r} does not import ({why(exc)})"
             ) from None
         obj: Any = module
         for part in attr.split("."):
@@ -105,7 +106,7 @@ def resolve(name: str, kind: Kind, field: str, builtins: Sequence[str] = ()) -> 
             obj = ep.load()
         except Exception as exc:  # whatever a user's module raises while importing
             raise ValueError(
-                f"{field}: {name!r}: entry point {ep.value!r} does not load ({_why(exc)})"
+                f"{field}: {name!r}: entry point {ep.value!r} does not load ({why(exc)})"
             ) from None
         mod_name = ep.module
         dist = (ep.dist.name, ep.dist.version) if ep.dist is not None else _distribution(mod_name)
@@ -136,7 +137,8 @@ def _distribution(mod_name: str) -> tuple[str, str] | None:
     return names[0], md.version(names[0])
 
 
-def _why(exc: BaseException) -> str:
+def why(exc: BaseException) -> str:
+    """``exc`` in one line: its type and the first line of its message."""
     return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": ")
 
 

@@ -21,7 +21,7 @@ from synform.scenario import plugins
 from synform.scenario.fields import Positive, _Strict
 from synform.scenario.network import DelayCfg, LinkSetup, NetworkCfg, bound_problem, pattern_matches
 from synform.scenario.robots import ControllerCfg, ObstacleCfg, RobotCfg, SyncCfg
-from synform.scenario.world import WorldCfg, world_problem
+from synform.scenario.world import MODELS, WorldCfg, world_problem
 
 BUILTIN_CONTROLLERS = ("mpc", "io_linearization")
 
@@ -183,7 +183,8 @@ class Scenario(_Strict):
         return self
 
     def _resolve_plugins(self) -> None:
-        """Every robot's controller and delay mode that is not a built-in, resolved once."""
+        """Every robot's controller and delay mode, and every world model, that is not a
+        built-in, resolved once."""
         plugins.add_paths(self.plugin_paths)
         for rid, r in self.robots.items():
             for name, builtin, kind, key in (
@@ -202,6 +203,26 @@ class Scenario(_Strict):
                 if key == "delay" and r.leader is None:
                     continue  # the root estimates no leader
                 self._plugins[field] = plugins.resolve(name, kind, field, builtin)
+        tables = {"world": self.world} | {
+            f"robots.{r}.world": c.world for r, c in self.robots.items()
+        }
+        for where, cfg in tables.items():
+            if cfg is None or cfg.model is None or cfg.model in MODELS:
+                if cfg is not None and cfg.model_params:
+                    raise ValueError(
+                        f"{where}.model_params: the built-in unicycle takes no params "
+                        "(it is configured by the world's tables)"
+                    )
+                continue
+            field = f"{where}.model"
+            self._plugins[field] = plugins.resolve(cfg.model, plugins.WORLD_MODELS, field, MODELS)
+
+    def world_model_field(self, rid: str) -> str | None:
+        """The field that names robot ``rid``'s world model, if one does."""
+        own = self.robots[rid].world
+        if own is not None and own.model is not None:
+            return f"robots.{rid}.world.model"
+        return "world.model" if self.world is not None and self.world.model else None
 
     def robot_world(self, rid: str) -> WorldCfg | None:
         """Robot ``rid``'s world models: its own table over the scenario's."""

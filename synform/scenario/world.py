@@ -6,13 +6,13 @@ everywhere, the robot is ideal (eq. 3, exact poses) as without the table.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import Field, ValidationInfo, field_validator
 
 from synform.scenario.fields import Finite, NonNeg, Positive, _Strict
 
-MODELS = ("unicycle",)  # built in; a user's "pkg.mod:Class" comes with the plugin loader
+MODELS = ("unicycle",)  # built in; or a user's "pkg.mod:Class" / entry point (plugins.py)
 
 
 class PoseNoiseCfg(_Strict):
@@ -58,27 +58,22 @@ class DisturbanceCfg(_Strict):
 
 
 class WorldCfg(_Strict):
-    model: str | None = None  # None: "unicycle"
+    model: str | None = None  # None: "unicycle"; or a plugin (docs/plugins.md)
+    model_params: dict[str, Any] | None = None  # to a plugin model's constructor
     pose_noise: PoseNoiseCfg | None = None
     motors: MotorsCfg | None = None
     slip: SlipCfg | None = None
     disturbances: tuple[DisturbanceCfg, ...] | None = None
 
-    @field_validator("model")
-    @classmethod
-    def _known(cls, v: str | None) -> str | None:
-        if v is not None and v not in MODELS:
-            raise ValueError(
-                f"{v!r} is not a world model here (built in: {', '.join(MODELS)}; "
-                "a user's 'pkg.mod:Class' is not loadable yet)"
-            )
-        return v
-
     def over(self, base: WorldCfg | None) -> WorldCfg:
-        """This table over ``base``: each key set here replaces ``base``'s."""
+        """This table over ``base``: each key set here replaces ``base``'s (a ``model`` set
+        here comes with its own ``model_params``: none if not set here)."""
         if base is None:
             return self
-        return base.model_copy(update={k: getattr(self, k) for k in self.model_fields_set})
+        update = {k: getattr(self, k) for k in self.model_fields_set}
+        if "model" in update:
+            update.setdefault("model_params", self.model_params)
+        return base.model_copy(update=update)
 
 
 def world_problem(

@@ -62,6 +62,8 @@ class SimResult:
     garbage_accepted: int = 0  # flood payloads a decoder took (the invariants want 0)
     # robot -> the first traceback of a plugin that raised in it (its safe stop)
     plugin_tracebacks: dict[str, str] = field(default_factory=dict)
+    # robot -> the traceback of its world model's failure (it stopped where it was)
+    world_model_tracebacks: dict[str, str] = field(default_factory=dict)
 
     @property
     def metrics(self) -> dict:
@@ -461,6 +463,7 @@ class _Sim:
             c.setdefault("decode_errors", 0)
             c["solver_failures"] = rb.agent.solver_failures
             counters[rid] = c
+        assembly.add_world_model_errors(self.scn, self.world, counters)
         tracebacks: dict[str, str] = {}
         for (rid, _), rb in self.incarnations.items():
             if rb.agent.plugin_traceback is not None:
@@ -473,6 +476,7 @@ class _Sim:
         return SimResult(
             self.scn, spec, self.seed, duration_s, self.ticks, self.samples, counters, events,
             link_stats, self.chaos, self.world_drops, self.garbage_accepted, tracebacks,
+            self.world.model_failures(),
         )  # fmt: skip
 
 
