@@ -103,7 +103,9 @@ def sim(
             (out_dir / "plugin_errors.log").write_text("".join(result.plugin_tracebacks.values()))
         if result.world_model_tracebacks:
             (out_dir / "world_model_errors.log").write_text(
-                "".join(result.world_model_tracebacks.values())
+                "".join(
+                    f"{r}'s world model: {tb}" for r, tb in result.world_model_tracebacks.items()
+                )
             )
         console.print(f"run folder: {out_dir}")
     if record_path is not None:
