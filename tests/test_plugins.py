@@ -321,7 +321,11 @@ def test_the_kalman_example_tracks_its_leader() -> None:
 
 def test_the_tutorial_includes_the_examples_verbatim() -> None:
     doc = (ROOT / "docs" / "plugins.md").read_text()
-    for name in ("pd_formation/pd_formation.py", "kalman_leader/kalman_leader.py"):
+    for name in (
+        "pd_formation/pd_formation.py",
+        "kalman_leader/kalman_leader.py",
+        "wheel_radius/wheel_radius.py",
+    ):
         assert f"```python\n{(EXAMPLES / name).read_text()}```" in doc, name
 
 
