@@ -96,7 +96,8 @@ def simulate(
     ``seed`` and ``duration_s`` default to the scenario's. Same scenario and seed, same
     metrics (solve times aside). A scenario or plugin that cannot run raises
     :class:`ScenarioError` naming the field; a plugin that raises during the run stops its
-    robot (``counters.plugin_errors``), its traceback logged once on ``synform.api``.
+    robot (``counters.plugin_errors``; a world model's: ``counters.world_model_errors``),
+    its traceback logged once on ``synform.api``.
     """
     if isinstance(scenario, dict):
         scn = scenario_from_dict(apply_overrides(copy.deepcopy(scenario), list(overrides)))

@@ -220,3 +220,23 @@ def test_sim_counts_a_failing_model_logs_it_once_and_the_fleet_goes_on(tmp_path:
     assert "f1: its world model raised; stopped (world_model_errors)" in out.stderr
     log = (tmp_path / "run" / "world_model_errors.log").read_text()
     assert log.startswith("f1's world model: Traceback") and "planted in the model" in log
+
+
+def test_an_entry_point_names_a_world_model_and_scenario_show_reports_it(tmp_path: Path) -> None:
+    mod = _module(tmp_path, FAILING)
+    dist = tmp_path / "acme_world-0.4.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: acme-world\nVersion: 0.4.0\n")
+    group = f"[synform.world_models]\nacme-{mod} = {mod}:FailsAfter\n"
+    (dist / "entry_points.txt").write_text(group)
+    path = _scenario(tmp_path, f'model = "acme-{mod}"\nmodel_params = {{ after_s = 100.0 }}')
+    p = load_scenario(path).plugins["world.model"]
+    assert (p.module, p.distribution, p.version) == (mod, "acme-world", "0.4.0")
+    m = api.simulate(path, duration_s=1.0)
+    assert m["plugins"] == [p.report()]
+    assert {m["robots"][r]["counters"]["world_model_errors"] for r in ("leader", "f1", "f2")} == {0}
+    out = subprocess.run(
+        synform("scenario", "show", str(path)), capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert f"plugin world.model = acme-{mod}: module {mod} (acme-world 0.4.0)" in out.stderr
