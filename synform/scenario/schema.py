@@ -206,14 +206,20 @@ class Scenario(_Strict):
         tables = {"world": self.world} | {
             f"robots.{r}.world": c.world for r, c in self.robots.items()
         }
+        top = self.world.model if self.world is not None else None
         for where, cfg in tables.items():
-            if cfg is None or cfg.model is None or cfg.model in MODELS:
-                if cfg is not None and cfg.model_params:
+            if cfg is None:
+                continue
+            model = top if cfg.model is None else cfg.model  # a robot's params: the top's model
+            if model is None or model in MODELS:
+                if cfg.model_params:
                     raise ValueError(
                         f"{where}.model_params: the built-in unicycle takes no params "
                         "(it is configured by the world's tables)"
                     )
                 continue
+            if cfg.model is None:
+                continue  # the top level's model, resolved there
             field = f"{where}.model"
             self._plugins[field] = plugins.resolve(cfg.model, plugins.WORLD_MODELS, field, MODELS)
 
