@@ -15,7 +15,6 @@ the run; :meth:`World.model_failures` tells the shells, which count and log it.
 from __future__ import annotations
 
 import math
-import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,7 +25,7 @@ from synform.sim_world.pose_noise import PoseNoise
 from synform.sim_world.slip import slipped
 from synform.sim_world.streams import NOISE, SLIP, rng_from_state, rng_state, robot_rng
 from synform.sim_world.unicycle import step_pose
-from synform.sim_world.world_models import Motion, RobotWorld, Stopped, WorldModel
+from synform.sim_world.world_models import Guarded, Motion, RobotWorld, WorldModel
 
 Pose = tuple[float, float, float]
 
@@ -49,19 +48,6 @@ class _Models:
     model: WorldModel
     noise: PoseNoise | None
     slip_rng: np.random.Generator | None
-    failure: str | None = None  # the traceback of the model's failure: it is Stopped since
-
-    def step(self, s: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
-        """The model's step; if it raises or returns anything but five finite floats, the
-        robot is stopped where it was (``Stopped``) and the failure kept, once."""
-        try:
-            out = tuple(float(c) for c in self.model.step(s, command, t_s, dt_s))
-            if len(out) != 5 or not all(math.isfinite(c) for c in out):
-                raise ValueError(f"step returned {out!r}, not five finite floats")
-        except Exception:  # whatever a user's model raises: that robot stops, the run goes on
-            self.failure, self.model = traceback.format_exc(), Stopped()
-            return self.model.step(s, command, t_s, dt_s)
-        return out  # type: ignore[return-value]
 
 
 def braked(command: tuple[float, float], dv: float, dw: float) -> tuple[float, float]:
@@ -105,8 +91,8 @@ class World:
         for t_eff, nxt in b.pending:
             if t_eff > t_s:
                 break
-            s, t, target, done = m.step(s, target, t, t_eff - t), t_eff, nxt, done + 1
-        return m.step(s, target, t, t_s - t), target, done
+            s, t, target, done = m.model.step(s, target, t, t_eff - t), t_eff, nxt, done + 1
+        return m.model.step(s, target, t, t_s - t), target, done
 
     def pose_at(self, rid: str, t_s: float) -> Pose:
         """True pose at ``t_s`` (not before the last command change)."""
@@ -140,7 +126,11 @@ class World:
 
     def model_failures(self) -> dict[str, str]:
         """Robot -> the traceback of its world model's run-time failure (it is stopped)."""
-        return {rid: m.failure for rid, m in self._models.items() if m.failure is not None}
+        return {
+            rid: m.model.failure
+            for rid, m in self._models.items()
+            if isinstance(m.model, Guarded) and m.model.failure is not None
+        }
 
     def command(self, rid: str) -> tuple[float, float]:
         return self._bodies[rid].command

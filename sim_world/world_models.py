@@ -14,6 +14,7 @@ measurement.
 from __future__ import annotations
 
 import math
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -62,16 +63,31 @@ class RobotWorld:
         )
 
     def build(self) -> WorldModel:
-        """The motion model: the user's (``factory(self)``), or the built-in unicycle."""
+        """The motion model: the user's (``factory(self)``, checked at each step by
+        :class:`Guarded`), or the built-in unicycle."""
         if self.factory is not None:
-            return self.factory(self)
+            return Guarded(self.factory(self))
         return Unicycle(self.motors or MotorParams(), self.disturbances)
 
 
-class Stopped:
-    """A robot whose model failed at run time: it stays where the model last put it."""
+class Guarded:
+    """A user's model, checked: if its ``step`` raises or returns anything but five finite
+    floats, the robot stops where it was (velocity zero) for good, and ``failure`` keeps
+    the traceback (the shells count and log it once)."""
+
+    def __init__(self, model: WorldModel) -> None:
+        self.model = model
+        self.failure: str | None = None
 
     def step(self, state: Motion, command: tuple[float, float], t_s: float, dt_s: float) -> Motion:
+        if self.failure is None:
+            try:
+                out = tuple(float(c) for c in self.model.step(state, command, t_s, dt_s))
+                if len(out) != 5 or not all(math.isfinite(c) for c in out):
+                    raise ValueError(f"step returned {out!r}, not five finite floats")
+                return out  # type: ignore[return-value]
+            except Exception:  # whatever a user's model raises: its robot stops, the run goes on
+                self.failure = traceback.format_exc()
         return (*state[:3], 0.0, 0.0)
 
 

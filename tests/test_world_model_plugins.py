@@ -145,13 +145,13 @@ def test_a_robots_own_model_overrides_the_top_level_one_with_its_own_params(
     check_plugins(scn)
     f1, f2 = robot_world(scn, "f1"), robot_world(scn, "f2")
     assert f1 is not None and f2 is not None
-    assert f1.build().after_s == 1.0  # its own model, without the top level's params
-    assert f2.build().after_s == 100.0
+    assert f1.build().model.after_s == 1.0  # its own model, without the top level's params
+    assert f2.build().model.after_s == 100.0
     # a robot's own params alone go to the top level's model
     scn = load_scenario(_scenario(tmp_path, top, "model_params = { after_s = 7.0 }"))
     assert set(scn.plugins) == {"world.model"}
     f1 = robot_world(scn, "f1")
-    assert f1 is not None and f1.build().after_s == 7.0
+    assert f1 is not None and f1.build().model.after_s == 7.0
 
 
 # -- the example --------------------------------------------------------------------------

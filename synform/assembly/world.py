@@ -102,10 +102,10 @@ def check_plugins(scn: Scenario) -> None:
         field = scn.world_model_field(rid)
         plugin = None if field is None else scn.plugins.get(field)
         world = robot_world(scn, rid)
-        if plugin is None or world is None:
+        if plugin is None or world is None or world.factory is None:
             continue
         try:
-            built = world.build()  # as both shells build it
+            built = world.factory(world)  # as both shells build it (then guard it)
         except Exception as exc:  # whatever a user's constructor raises
             raise ScenarioError(
                 f"{field}_params: {plugin.name} rejected them ({plugins.why(exc)})"
