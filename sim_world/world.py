@@ -7,7 +7,9 @@ A robot with world models (``RobotWorld``, not ideal) moves by its model instead
 exact arc: a command reaches its motors ``motors.delay_s`` later, perturbed by slip, and
 its model (``WorldModel.step``) integrates the lag and the disturbances; the pose it
 receives is :meth:`World.measure`'s (``pose_noise``). An ideal robot takes the exact path
-it always took, so scenarios without models keep their numbers.
+it always took, so scenarios without models keep their numbers. A model that raises (a
+user's, ``world.model = "pkg.mod:Class"``) stops its robot where it was, for the rest of
+the run; :meth:`World.model_failures` tells the shells, which count and log it.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from synform.sim_world.pose_noise import PoseNoise
 from synform.sim_world.slip import slipped
 from synform.sim_world.streams import NOISE, SLIP, rng_from_state, rng_state, robot_rng
 from synform.sim_world.unicycle import step_pose
-from synform.sim_world.world_models import Motion, RobotWorld, WorldModel
+from synform.sim_world.world_models import Guarded, Motion, RobotWorld, WorldModel
 
 Pose = tuple[float, float, float]
 
@@ -82,7 +84,7 @@ class World:
 
     def _motion(self, rid: str, t_s: float) -> tuple[Motion, tuple[float, float], int]:
         """A modelled robot's state at ``t_s``, the motors' target then and how many of its
-        pending commands have reached them (nothing changes)."""
+        pending commands have reached them (nothing changes, unless the model fails)."""
         b, m = self._bodies[rid], self._models[rid]
         s: Motion = (*b.pose, *b.vel)
         t, target, done = b.t_s, b.target, 0
@@ -121,6 +123,14 @@ class World:
         m = self._models.get(rid)
         last = None if m is None or m.noise is None else m.noise.last
         return None if last is None or last[0] < since_s else last[1]
+
+    def model_failures(self) -> dict[str, str]:
+        """Robot -> the traceback of its world model's run-time failure (it is stopped)."""
+        return {
+            rid: m.model.failure
+            for rid, m in self._models.items()
+            if isinstance(m.model, Guarded) and m.model.failure is not None
+        }
 
     def command(self, rid: str) -> tuple[float, float]:
         return self._bodies[rid].command

@@ -64,6 +64,8 @@ class SimResult:
     plugin_tracebacks: dict[str, str] = field(default_factory=dict)
     # robot -> every trajectory it published (``keep_plans`` only; the run folder's plans/)
     plans: dict[str, list[PublishedPlan]] | None = None
+    # robot -> the traceback of its world model's failure (it stopped where it was)
+    world_model_tracebacks: dict[str, str] = field(default_factory=dict)
 
     @property
     def metrics(self) -> dict:
@@ -491,6 +493,7 @@ class _Sim:
             if rid in self.bound_violations:
                 c["envelope_bound_violations"] = self.bound_violations[rid]
             counters[rid] = c
+        assembly.add_world_model_errors(self.scn, self.world, counters)
         tracebacks: dict[str, str] = {}
         for (rid, _), rb in self.incarnations.items():
             if rb.agent.plugin_traceback is not None:
@@ -503,7 +506,7 @@ class _Sim:
         return SimResult(
             self.scn, spec, self.seed, duration_s, self.ticks, self.samples, counters, events,
             link_stats, self.chaos, self.world_drops, self.garbage_accepted, tracebacks,
-            self.plans,
+            self.plans, self.world.model_failures(),
         )  # fmt: skip
 
 
