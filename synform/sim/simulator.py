@@ -20,7 +20,6 @@ decoder. Same scenario, plan and seed => the same numbers (solver timings aside)
 
 from __future__ import annotations
 
-import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,8 +30,9 @@ from synform.agents.alg1_unified_control import AgentSpec, UnifiedAgent
 from synform.agents.clock import SkewedClock, first_tick_mono
 from synform.agents.delay import LeaderEstimate
 from synform.messages import Received
-from synform.scenario.chaos_plan import ChaosPlan, ClockFault, FloodFault, KillFault, PoseFault
+from synform.scenario.chaos_plan import ChaosPlan
 from synform.scenario.schema import Scenario
+from synform.sim.chaos_faults import ChaosFaults, flood_routes
 from synform.sim.events import DELIVER, FAULT, SAMPLE, TICK, EventQueue
 from synform.sim_world.ground_truth import grid_size, new_samples, record_sample
 from synform.sim_world.invariants import InstantRecord
@@ -43,7 +43,7 @@ from synform.sim_world.run_spec import RunSpec
 from synform.sim_world.sensing import sense
 from synform.sim_world.world import braked
 from synform.wire.fields import WireError
-from synform.wire.garbage import decoders, garbage, templates
+from synform.wire.garbage import decoders, templates
 
 
 @dataclass
@@ -123,26 +123,7 @@ class _Robot:
 CLAIM_TOL_STEPS = 1e-8  # float rounding of the claim and the truth (a µs is 1e-5 steps)
 
 
-def _routes(scn: Scenario) -> dict[str, tuple[str, str]]:
-    """Flood key -> (who decodes it, robot or drop reason): ``tx`` (relayed to the
-    sender's followers), ``rx`` / ``pose`` / ``clock`` (that agent), ``world``, or
-    ``none`` (a pose publication key: no running process decodes a put there)."""
-    fleet, out = scn.fleet, {}
-    for rid in scn.robots:
-        out[wire.key_tx(fleet, rid)] = ("tx", rid)
-        out[wire.key_cmd(fleet, rid)] = ("world", "cmd_malformed")
-        out[wire.key_pose(fleet, rid)] = ("none", rid)
-        out[wire.key_pose_next(fleet, rid)] = ("pose", rid)
-        out[wire.key_telemetry(fleet, rid)] = ("world", "telemetry_malformed")
-        out[wire.key_clock_control(fleet, rid)] = ("clock", rid)
-    for s, r in scn.links:
-        out[wire.key_rx(fleet, r, s)] = ("rx", r)
-    out[wire.key_chaos(fleet)] = ("world", "chaos_event_malformed")
-    out[wire.key_emulator_stats(fleet)] = ("world", "emulator_stats_malformed")
-    return out
-
-
-class _Sim:
+class _Sim(ChaosFaults):
     """The state of one virtual-time run (``simulate``)."""
 
     def __init__(
@@ -184,7 +165,7 @@ class _Sim:
             rid: 0 for rid, r in scn.robots.items() if r.leader and r.delay_mode == "envelope"
         }
         self.flood_keys = decoders(scn.fleet, order, scn.links)  # as ``up --chaos`` floods
-        self.flood_routes = _routes(scn)
+        self.flood_routes = flood_routes(scn)
         self.valid = {rid: templates(rid) for rid in order}
         for rid in order:
             self._start(rid, 0.0, epoch=0)
@@ -348,114 +329,6 @@ class _Sim:
     def _note(self, t: float, event: str, **fields: object) -> None:
         self.events.append({"t_s": t, "event": event, **fields})
 
-    def _chaos(self, t: float, i: int, kind: str, target: str, phase: str) -> None:
-        assert self.chaos is not None and self.plan is not None
-        self.chaos.append({"index": i, "fault": kind, "target": target, "t_s": t,
-                           "phase": phase, "hold_s": self.plan.hold_s})  # fmt: skip
-        self._note(t, f"chaos_{phase}", fault=kind, target=target, index=i)
-
-    def _inject(self, t: float, i: int, f: KillFault | ClockFault | FloodFault | PoseFault) -> None:
-        self._chaos(t, i, f.kind, f.target, "start")
-        if isinstance(f, ClockFault):
-            rb = self.robots[f.target]
-            reached = rb.alive and self.emulator_up
-            if reached and not rb.loop.offer_clock_fault(f.step_s, f.drift_ppm):
-                rb.drop("clock_fault_full")
-            self._chaos(t, i, f.kind, f.target, "end")
-        elif isinstance(f, FloodFault):
-            self._flood(t, i, f, 0, random.Random(self.plan.seed * 1_000_003 + i))  # type: ignore[union-attr]
-        elif isinstance(f, PoseFault):
-            targets = list(self.robots) if f.target == "*" else [f.target]
-            self._pose_fault(targets, +1)
-            self.queue.push(f.end_s, FAULT, (self._pose_end, i, f))
-        else:
-            self._kill(t, f.target)
-            self.queue.push(f.end_s, FAULT, (self._restart, i, f))
-
-    def _pose_fault(self, targets: list[str], change: int) -> None:
-        for rid in targets:
-            self.no_pose[rid] += change
-
-    def _pose_end(self, t: float, i: int, f: PoseFault) -> None:
-        self._pose_fault(list(self.robots) if f.target == "*" else [f.target], -1)
-        self._chaos(t, i, f.kind, f.target, "end")
-
-    def _kill(self, t: float, target: str) -> None:
-        if target in self.down:
-            self.down[target] += 1
-        if target == "emulator":
-            self.emulator_gen += 1
-            for rid in self.robots:
-                self._note(t, "robot_lost", robot=rid)
-        elif target != "world":
-            self.robots[target].alive = False
-            if target in self.waiting:
-                self.waiting.remove(target)
-            self._note(t, "robot_lost", robot=target)
-
-    def _restart(self, t: float, i: int, f: KillFault) -> None:
-        target = f.target
-        if target in self.down:
-            self.down[target] -= 1
-        if target == "world":
-            pass
-        elif target == "emulator":
-            self.links = assembly.build_links(self.scn, self.seed)  # a new router: from the seed
-            for rid in self.robots:
-                self._note(t, "robot_alive", robot=rid)
-        elif self._connected():
-            self._start(target, t, epoch=_epoch(t))
-            self._note(t, "robot_alive", robot=target)
-        else:
-            self.waiting.append(target)  # it waits for the world's first pose
-        if self._connected():
-            for rid in self.waiting:
-                self._start(rid, t, epoch=_epoch(t))
-                self._note(t, "robot_alive", robot=rid)
-            self.waiting.clear()
-        self._chaos(t, i, f.kind, target, "end")
-
-    def _flood(self, t: float, i: int, f: FloodFault, n: int, rng: random.Random) -> None:
-        """Payload ``n`` of a flood (round-robin over every key, as ``up --chaos``); the next
-        one is queued ``1/rate_hz`` later while the flood lasts."""
-        keys = list(self.flood_keys)
-        key = keys[n % len(keys)]
-        decode = self.flood_keys[key]
-        rid = wire.key_last(key)
-        template = self.valid.get(rid, self.valid[self.scn.order()[0]])[decode]
-        payload = garbage(rng, decode, template)
-        if self.emulator_up:
-            self._garbage(t, key, decode, payload)
-        nxt = f.at_s + (n + 1) / f.rate_hz
-        if nxt < f.end_s:
-            self.queue.push(nxt, FAULT, (self._flood, i, f, n + 1, rng))
-        else:
-            self._chaos(t, i, f.kind, f.target, "end")
-
-    def _garbage(
-        self, t: float, key: str, decode: Callable[[bytes], object], payload: bytes
-    ) -> None:
-        """One flood payload at its receiver's real decoder (a counted drop)."""
-        who, name = self.flood_routes[key]
-        if who == "tx":  # the emulator relays without decoding: the followers decode it
-            self._transmit(t, name, payload)
-            return
-        if who == "none" or (who == "world" and not self.world_up):
-            return
-        if who != "world" and not self.robots[name].alive:
-            return
-        try:
-            decode(payload)
-        except WireError:
-            if who == "world":
-                self.world_drops[name] = self.world_drops.get(name, 0) + 1
-            else:
-                reason = {"rx": "decode_errors", "pose": "pose_malformed",
-                          "clock": "clock_fault_malformed"}[who]  # fmt: skip
-                self.robots[name].drop(reason)
-            return
-        self.garbage_accepted += 1
-
     # -- the run -----------------------------------------------------------------------------
 
     def run(
@@ -508,12 +381,6 @@ class _Sim:
             link_stats, self.chaos, self.world_drops, self.garbage_accepted, tracebacks,
             self.plans, self.world.model_failures(),
         )  # fmt: skip
-
-
-def _epoch(t_s: float) -> int:
-    """A restarted agent's epoch: its start in µs of true time (the process shell uses µs
-    of wall time), so epochs grow across restarts."""
-    return round(t_s * 1e6)
 
 
 def simulate(
