@@ -14,6 +14,20 @@ from synform.observe.run_folder import write_json
 from synform.sim.sync_study import MODES, VARIANTS, base_scenario, run_study
 
 
+def progress_bar(label: str, quiet: bool) -> Progress:
+    """A transient bar with done/total and the time remaining (``quiet``: none); ``label``
+    starts bold and closes the bold itself."""
+    return Progress(
+        TextColumn(f"[bold]{label}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        disable=quiet,
+        transient=True,
+    )
+
+
 @click.group("study")
 def study() -> None:
     """Monte Carlo studies over seeds, in virtual time."""
@@ -159,15 +173,7 @@ def sync(
     modes = modes or MODES
     if png_path is not None and png_path.suffix.lower() != ".png":
         fail(f"--png {png_path}: expected a .png path")
-    with Progress(
-        TextColumn("[bold]study sync[/]"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        disable=quiet,
-        transient=True,
-    ) as bar:
+    with progress_bar("study sync[/]", quiet) as bar:
         task = bar.add_task("trials", total=trials * len(variants) * len(modes))
         res = run_study(raw, trials, seed, variants, modes, progress=lambda: bar.advance(task))
     console.print(study_table(res))
@@ -206,15 +212,7 @@ def compare(
     from synform.study.spec import StudyError
 
     try:
-        with Progress(
-            TextColumn("[bold]study compare[/] cells"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            console=console,
-            disable=quiet,
-            transient=True,
-        ) as bar:
+        with progress_bar("study compare[/] cells", quiet) as bar:
             task = bar.add_task("cells", total=None)
 
             def progress(done: int, total: int) -> None:
@@ -342,15 +340,7 @@ def robustness(
     except ValueError as exc:
         fail(str(exc))
     runs = len(swept) * seeds * (len(variants) if variants else 1)
-    with Progress(
-        TextColumn("[bold]study robustness[/]"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        disable=quiet,
-        transient=True,
-    ) as bar:
+    with progress_bar("study robustness[/]", quiet) as bar:
         task = bar.add_task("runs", total=runs)
         res = run_study(
             scenario, key, swept, range(1, seeds + 1), overrides, variants, jobs,
