@@ -126,15 +126,26 @@ def _start_shards(path: Path, shards: int, log: IO[str]) -> tuple[list[str], lis
     return eps, procs
 
 
-def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 1) -> dict:
-    got: list[tuple[float, bytes]] = []
-    lock = threading.Lock()
+class Arrivals:
+    """What a receiving client got, stamped on arrival (Zenoh's callback thread)."""
 
-    def on_rx(key: str, payload: bytes) -> None:
+    def __init__(self) -> None:
+        self._got: list[tuple[float, bytes]] = []
+        self._lock = threading.Lock()
+
+    def on_rx(self, key: str, payload: bytes) -> None:
         now = time.monotonic()
-        with lock:
-            got.append((now, payload))
+        with self._lock:
+            self._got.append((now, payload))
 
+    def sorted(self) -> list[tuple[float, bytes]]:
+        """Every arrival so far, oldest first."""
+        with self._lock:
+            return sorted(self._got)
+
+
+def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 1) -> dict:
+    arrivals = Arrivals()
     pad = os.urandom(PAYLOAD_BYTES - _HEAD.size)
     fleet = wire.DEFAULT_FLEET
     with tempfile.TemporaryDirectory(prefix="synform-bench-") as tmp:
@@ -148,7 +159,7 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 
                     bus = Bus.client([ep], timeout_s=30.0)
                     buses.append(bus)
                     fetch_scenario(bus, fleet, timeout_s=30.0)  # it is up
-                    bus.subscribe(wire.key_rx(fleet, f"f{i}", "leader"), on_rx)
+                    bus.subscribe(wire.key_rx(fleet, f"f{i}", "leader"), arrivals.on_rx)
                 pub = buses[0].publisher(wire.key_tx(fleet, "leader"))
                 deadline = time.monotonic() + 30.0
                 while len(buses[0].get(wire.key_emulator_stats(fleet), 1.0)) < shards:
@@ -171,8 +182,7 @@ def router_run(rate_hz: float, duration_s: float, delay_s: float, shards: int = 
                     proc.terminate()
                 for proc in procs:
                     proc.wait(timeout=10)
-    with lock:
-        rows = sorted(got)
+    rows = arrivals.sorted()
     sent = round(rate_hz / shards * duration_s) * shards  # deliveries due
     out = {
         "rate_hz": rate_hz,
@@ -211,14 +221,7 @@ def _received(rows: list[tuple[float, bytes]], sent: int, wall_s: float, delay_s
 
 def relay_run(rate_hz: float, duration_s: float) -> dict:
     """The same sender and receiver through a bare Zenoh relay (no delay): the floor."""
-    got: list[tuple[float, bytes]] = []
-    lock = threading.Lock()
-
-    def on_rx(key: str, payload: bytes) -> None:
-        now = time.monotonic()
-        with lock:
-            got.append((now, payload))
-
+    arrivals = Arrivals()
     pad = os.urandom(PAYLOAD_BYTES - _HEAD.size)
     fleet = wire.DEFAULT_FLEET
     (ep,) = free_endpoints(1)
@@ -230,7 +233,7 @@ def relay_run(rate_hz: float, duration_s: float) -> dict:
         if proc.stdout.readline().strip() != bare_relay.READY:
             raise RuntimeError("the bare relay did not start")
         with Bus.client([ep], timeout_s=30.0) as bus:
-            bus.subscribe(key_out, on_rx)
+            bus.subscribe(key_out, arrivals.on_rx)
             pub = bus.publisher(key_in)
             time.sleep(0.3)  # the subscription reaches the relay, as in router_run
             wall_s = _paced(
@@ -245,8 +248,7 @@ def relay_run(rate_hz: float, duration_s: float) -> dict:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    with lock:
-        rows = sorted(got)
+    rows = arrivals.sorted()
     sent = round(rate_hz * duration_s)
     return {"rate_hz": rate_hz, "sent": sent, **_received(rows, sent, wall_s, 0.0)}
 
