@@ -10,11 +10,11 @@ import json
 import math
 import subprocess
 import textwrap
-import uuid
 from pathlib import Path
 
 import numpy as np
 import pytest
+from plugin_helpers import assert_refused_before_running, plugin_module
 from runtime_procs import synform
 
 from synform import api
@@ -30,10 +30,7 @@ EXAMPLES = ROOT / "examples"
 
 
 def _module(tmp_path: Path, body: str) -> str:
-    """A plugin module under a fresh name (modules stay imported across tests)."""
-    name = f"plug_{uuid.uuid4().hex[:10]}"
-    (tmp_path / f"{name}.py").write_text(textwrap.dedent(body))
-    return name
+    return plugin_module(tmp_path, body, "plug")
 
 
 def _scenario(tmp_path: Path, f1: str, duration_s: float = 6.0) -> Path:
@@ -122,11 +119,7 @@ def test_bad_plugins_are_one_line_naming_the_field(tmp_path: Path, kind: str, ne
 def test_a_bad_plugin_exits_2_before_anything_runs(tmp_path: Path) -> None:
     mod = _module(tmp_path, "class NotOne:\n    pass\n")
     path = _scenario(tmp_path, f'controller = "{mod}:NotOne"')
-    for cmd in ("sim", "up"):
-        out = subprocess.run(synform(cmd, str(path)), capture_output=True, text=True, timeout=120)
-        assert out.returncode == 2, out.stderr
-        assert out.stderr.strip().count("\n") == 0
-        assert "robots.f1.controller:" in out.stderr and "is not a controller" in out.stderr
+    assert_refused_before_running(path, "robots.f1.controller", "is not a controller")
 
 
 def test_a_robot_the_scenario_lacks_is_named_with_the_robots_it_has() -> None:

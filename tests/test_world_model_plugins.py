@@ -8,10 +8,10 @@ from __future__ import annotations
 import math
 import subprocess
 import textwrap
-import uuid
 from pathlib import Path
 
 import pytest
+from plugin_helpers import assert_refused_before_running, plugin_module
 from runtime_procs import synform
 
 from synform import api
@@ -41,10 +41,7 @@ FAILING = """
 
 
 def _module(tmp_path: Path, body: str) -> str:
-    """A plugin module under a fresh name (modules stay imported across tests)."""
-    name = f"wm_{uuid.uuid4().hex[:10]}"
-    (tmp_path / f"{name}.py").write_text(textwrap.dedent(body))
-    return name
+    return plugin_module(tmp_path, body, "wm")
 
 
 def _scenario(tmp_path: Path, world: str = "", f1_world: str = "", duration_s: float = 4.0) -> Path:
@@ -128,11 +125,7 @@ def test_bad_world_models_are_one_line_naming_the_field(
 def test_a_bad_world_model_exits_2_before_anything_runs(tmp_path: Path) -> None:
     mod = _module(tmp_path, "class NotOne:\n    pass\n")
     path = _scenario(tmp_path, f'model = "{mod}:NotOne"')
-    for cmd in ("sim", "up"):
-        out = subprocess.run(synform(cmd, str(path)), capture_output=True, text=True, timeout=120)
-        assert out.returncode == 2, out.stderr
-        assert out.stderr.strip().count("\n") == 0
-        assert "world.model:" in out.stderr and "is not a world model" in out.stderr
+    assert_refused_before_running(path, "world.model", "is not a world model")
 
 
 def test_a_robots_own_model_overrides_the_top_level_one_with_its_own_params(
