@@ -2,16 +2,45 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from synform.cli.common import config_errors, console, fail, set_option
+from synform.cli.common import config_errors, console, fail, file_option, set_option
 from synform.observe.run_folder import write_json
 from synform.sim.sync_study import MODES, VARIANTS, base_scenario, run_study
+
+
+def output_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``--json``, ``--png`` and ``--quiet``, as every sweep of ``study`` takes them."""
+    fn = click.option("--quiet", is_flag=True, help="No progress bar.")(fn)
+    fn = file_option("--png", "png_path", "Draw the figure here (a .png).")(fn)
+    return file_option("--json", "json_path", "Write the results here.")(fn)
+
+
+def check_png(png_path: Path | None) -> None:
+    """Refuse a ``--png`` that is not a .png path before anything runs."""
+    if png_path is not None and png_path.suffix.lower() != ".png":
+        fail(f"--png {png_path}: expected a .png path")
+
+
+def write_outputs(
+    res: Mapping,
+    json_path: Path | None,
+    png_path: Path | None,
+    draw: Callable[[Path, Mapping], None],
+) -> None:
+    """The results as JSON and ``draw``'s figure, where asked for, each path printed."""
+    if json_path is not None:
+        write_json(json_path, res)
+        console.print(f"json: {json_path}")
+    if png_path is not None:
+        draw(png_path, res)
+        console.print(f"png: {png_path}")
 
 
 def progress_bar(label: str, quiet: bool) -> Progress:
@@ -148,9 +177,7 @@ def write_png(path: Path, res: Mapping) -> None:
     help="Run only these delay modes (repeatable; default: all).",
 )
 @set_option
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--png", "png_path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@output_options
 @config_errors
 def sync(
     trials: int,
@@ -171,18 +198,12 @@ def sync(
     raw = base_scenario(overrides)
     variants = variants or tuple(VARIANTS)
     modes = modes or MODES
-    if png_path is not None and png_path.suffix.lower() != ".png":
-        fail(f"--png {png_path}: expected a .png path")
+    check_png(png_path)
     with progress_bar("study sync[/]", quiet) as bar:
         task = bar.add_task("trials", total=trials * len(variants) * len(modes))
         res = run_study(raw, trials, seed, variants, modes, progress=lambda: bar.advance(task))
     console.print(study_table(res))
-    if json_path is not None:
-        write_json(json_path, res)
-        console.print(f"json: {json_path}")
-    if png_path is not None:
-        write_png(png_path, res)
-        console.print(f"png: {png_path}")
+    write_outputs(res, json_path, png_path, write_png)
 
 
 @study.command("compare")
@@ -311,9 +332,7 @@ def write_robustness_png(path: Path, res: Mapping) -> None:
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
               help="Runs simulated in parallel processes.")  # fmt: skip
 @set_option
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--png", "png_path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@output_options
 @config_errors
 def robustness(
     scenario: str,
@@ -330,8 +349,7 @@ def robustness(
     """Sweep one scenario key of SCENARIO over values and seeds (docs/control.md)."""
     from synform.sim.robustness import parse_variant, run_study, split_top_level
 
-    if png_path is not None and png_path.suffix.lower() != ".png":
-        fail(f"--png {png_path}: expected a .png path")
+    check_png(png_path)
     swept = split_top_level(values)
     if not swept:
         fail("--values: expected at least one value")
@@ -347,9 +365,4 @@ def robustness(
             progress=lambda: bar.advance(task),
         )  # fmt: skip
     console.print(robustness_table(res))
-    if json_path is not None:
-        write_json(json_path, res)
-        console.print(f"json: {json_path}")
-    if png_path is not None:
-        write_robustness_png(png_path, res)
-        console.print(f"png: {png_path}")
+    write_outputs(res, json_path, png_path, write_robustness_png)
