@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from runtime_procs import synform
+from runtime_procs import run_verdict, synform
 
 from synform.scenario.loading import load_scenario, resolve_scenario
 from synform.security.acl import ROUTER, agent_process
@@ -34,7 +34,10 @@ class Case:
 
 
 CASES = [
-    Case("default", 30.0, secure=False),  # this seed settles at 14.6 s in the sim shell
+    # This seed settles at 14.8 s in the sim shell (f3, the last). 40 s leaves room for a
+    # start under load: at 30 s, a run whose emulator delivered late for 14 s (its verdict
+    # said so) ended with f3 2 mm above the threshold.
+    Case("default", 40.0, secure=False),
     Case("paper_4_1_line", 14.0, secure=True),  # 8.5 s; three robots keep the variant short
 ]
 
@@ -153,7 +156,7 @@ def test_formation_settles_across_namespaces(
     _, err = world.communicate(timeout=case.duration_s + 90)
     assert world.returncode == 0, err
     m = json.loads(metrics.read_text())
-    assert m["shell"] == "up" and m["all_settled"], m["robots"]
+    assert m["shell"] == "up" and m["all_settled"], (run_verdict(m), m["robots"])
     synced = [r for r, robot in scn.robots.items() if robot.leader and robot.delay_mode != "none"]
     assert all(m["robots"][r]["sync_time_s"] is not None for r in synced), m["robots"]
     running = [*agents, emulator]
